@@ -1,0 +1,28 @@
+"""Exception hierarchy of cdpr-follow.
+
+Every error raised on purpose by the library derives from :class:`CdprFollowError`, so a
+caller can catch them all at once; the subclasses say which part of the input or of the
+physics is at fault. Messages name what was expected and what was given.
+"""
+
+from __future__ import annotations
+
+
+class CdprFollowError(Exception):
+    """Base class of every error raised by cdpr-follow on purpose."""
+
+
+class ScenarioError(CdprFollowError, ValueError):
+    """A scenario file or override is invalid (the message names the field path)."""
+
+
+class ModelError(CdprFollowError, ValueError):
+    """A robot, sensor or surface model was built from inconsistent data."""
+
+
+class ConvergenceError(CdprFollowError, RuntimeError):
+    """A numerical solver (forward kinematics, elastic statics) did not converge."""
+
+
+class InfeasibleError(CdprFollowError, RuntimeError):
+    """A pose or path cannot be held with cable tensions within their limits."""

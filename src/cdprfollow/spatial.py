@@ -1,0 +1,242 @@
+"""SO(3) and SE(3) on plain numpy arrays.
+
+Conventions (DESIGN.md §1):
+
+* rotations are 3×3 orthonormal matrices, poses 4×4 homogeneous matrices ``T_ab`` that map
+  coordinates in frame *b* to frame *a* (``p_a = T_ab @ p_b``);
+* twists are 6-vectors ordered ``(v, ω)``; :func:`integrate_twist` takes a *body* twist,
+  i.e. the velocity of the moving frame's origin and its angular velocity, both expressed in
+  the moving frame (the paper's ``v_p`` in F_p);
+* rotation errors are θu vectors (axis times angle, rad), never Euler angles.
+
+Everything here is a pure function of arrays, in the spirit of ``spatialmath``'s base layer.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+Array = NDArray[np.float64]
+
+_SMALL = 1e-8
+
+
+def skew(w: ArrayLike) -> Array:
+    """Skew-symmetric matrix ``[w]×`` such that ``[w]× @ x == cross(w, x)``.
+
+    Args:
+        w: 3-vector.
+
+    Returns:
+        3×3 skew-symmetric matrix.
+    """
+    x, y, z = np.asarray(w, dtype=float)
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def unskew(m: ArrayLike) -> Array:
+    """Inverse of :func:`skew` (uses the antisymmetric part of ``m``)."""
+    m = np.asarray(m, dtype=float)
+    return 0.5 * np.array([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]])
+
+
+def so3_exp(theta_u: ArrayLike) -> Array:
+    """Rotation matrix of a θu vector (Rodrigues' formula).
+
+    Args:
+        theta_u: rotation vector, axis times angle (rad).
+
+    Returns:
+        3×3 rotation matrix ``exp([θu]×)``.
+    """
+    w = np.asarray(theta_u, dtype=float)
+    theta2 = float(w @ w)
+    k = skew(w)
+    if theta2 < _SMALL**2:
+        # Second-order series; exact to machine precision at this size.
+        return np.eye(3) + k + 0.5 * (k @ k)
+    theta = np.sqrt(theta2)
+    a = np.sin(theta) / theta
+    b = (1.0 - np.cos(theta)) / theta2
+    return np.eye(3) + a * k + b * (k @ k)
+
+
+def so3_log(rotation: ArrayLike) -> Array:
+    """θu vector of a rotation matrix, angle in [0, π].
+
+    Robust at θ → 0 (series) and θ → π (axis from the symmetric part).
+
+    Args:
+        rotation: 3×3 rotation matrix.
+
+    Returns:
+        θu, a 3-vector (rad).
+    """
+    r = np.asarray(rotation, dtype=float)
+    cos_theta = np.clip((np.trace(r) - 1.0) * 0.5, -1.0, 1.0)
+    w = unskew(r)  # = sin(θ) u
+    # atan2 keeps full precision at both ends, where arccos loses half the digits.
+    theta = float(np.arctan2(np.linalg.norm(w), cos_theta))
+    if theta < 1e-6:
+        return w * (1.0 + theta**2 / 6.0)
+    if np.pi - theta > 1e-3:
+        return w * (theta / np.sin(theta))
+    # Near π: R = I + 2 sin²(θ/2)... use the symmetric part R + Rᵀ = 2 cosθ I + 2(1 − cosθ) u uᵀ.
+    b = (r + r.T) * 0.5 - cos_theta * np.eye(3)
+    b /= 1.0 - cos_theta
+    i = int(np.argmax(np.diag(b)))
+    u = b[:, i] / np.sqrt(max(b[i, i], _SMALL))
+    u /= np.linalg.norm(u)
+    # Choose the sign of u consistent with the (small) antisymmetric part.
+    if u @ w < 0.0:
+        u = -u
+    return theta * u
+
+
+theta_u = so3_log
+"""Alias of :func:`so3_log`: the paper's θu representation of a rotation."""
+
+
+def l_theta_u(theta_u_vec: ArrayLike) -> Array:
+    """Interaction matrix of θu: ``d(θu)/dt = L_θu ω``.
+
+    For θu of the rotation ``*R`` (desired to current) and ω the angular velocity of the
+    current frame expressed in the current frame (ViSP's form, DESIGN.md §2)::
+
+        L_θu = I + (θ/2)[u]× + (1 − sinc θ / sinc²(θ/2)) [u]²×
+
+    Args:
+        theta_u_vec: θu of ``*R`` (rad).
+
+    Returns:
+        3×3 matrix, identity at θ = 0.
+    """
+    w = np.asarray(theta_u_vec, dtype=float)
+    theta2 = float(w @ w)
+    k = skew(w)
+    if theta2 < 1e-8:
+        coef = 1.0 / 12.0 + theta2 / 720.0
+    else:
+        theta = np.sqrt(theta2)
+        coef = (1.0 - np.sinc(theta / np.pi) / np.sinc(theta / (2.0 * np.pi)) ** 2) / theta2
+    return np.eye(3) + 0.5 * k + coef * (k @ k)
+
+
+def make_pose(rotation: ArrayLike | None = None, translation: ArrayLike | None = None) -> Array:
+    """Homogeneous 4×4 pose from a rotation and a translation (defaults: identity, zero)."""
+    t = np.eye(4)
+    if rotation is not None:
+        t[:3, :3] = np.asarray(rotation, dtype=float)
+    if translation is not None:
+        t[:3, 3] = np.asarray(translation, dtype=float)
+    return t
+
+
+def se3_inv(pose: ArrayLike) -> Array:
+    """Inverse of a homogeneous pose, using ``Rᵀ`` (no general matrix inverse)."""
+    p = np.asarray(pose, dtype=float)
+    r = p[:3, :3]
+    out = np.eye(4)
+    out[:3, :3] = r.T
+    out[:3, 3] = -r.T @ p[:3, 3]
+    return out
+
+
+def se3_compose(*poses: ArrayLike) -> Array:
+    """Product ``T_1 @ T_2 @ … @ T_n`` of homogeneous poses (identity when empty)."""
+    out = np.eye(4)
+    for p in poses:
+        out = out @ np.asarray(p, dtype=float)
+    return out
+
+
+def _so3_left_jacobian(w: Array) -> Array:
+    """``V`` of the SE(3) exponential: translation = V v."""
+    theta2 = float(w @ w)
+    k = skew(w)
+    if theta2 < 1e-10:
+        return np.eye(3) + 0.5 * k + (k @ k) / 6.0
+    theta = np.sqrt(theta2)
+    return (
+        np.eye(3)
+        + (1.0 - np.cos(theta)) / theta2 * k
+        + (theta - np.sin(theta)) / (theta2 * theta) * (k @ k)
+    )
+
+
+def se3_exp(twist: ArrayLike) -> Array:
+    """Exponential of a twist ``ξ = (v, ω)``: the pose reached by moving at ξ for one second.
+
+    Args:
+        twist: 6-vector (m, rad).
+
+    Returns:
+        4×4 pose ``exp([ξ]^)``.
+    """
+    xi = np.asarray(twist, dtype=float)
+    v, w = xi[:3], xi[3:]
+    out = np.eye(4)
+    out[:3, :3] = so3_exp(w)
+    out[:3, 3] = _so3_left_jacobian(w) @ v
+    return out
+
+
+def se3_log(pose: ArrayLike) -> Array:
+    """Logarithm of a pose: the twist ``(v, ω)`` with ``se3_exp(twist) == pose``."""
+    p = np.asarray(pose, dtype=float)
+    w = so3_log(p[:3, :3])
+    v = np.linalg.solve(_so3_left_jacobian(w), p[:3, 3])
+    return np.concatenate([v, w])
+
+
+def integrate_twist(pose: ArrayLike, body_twist: ArrayLike, dt: float) -> Array:
+    """Pose after moving for ``dt`` seconds at a constant body twist.
+
+    Exact on SE(3): ``T(t + dt) = T(t) @ exp(dt [ξ]^)`` with ξ expressed in the moving frame
+    (the paper's ``v_p`` in F_p), not an Euler step on the matrix entries.
+
+    Args:
+        pose: current pose ``T_wp`` (4×4).
+        body_twist: ``(v, ω)`` in the moving frame (m/s, rad/s).
+        dt: time step (s).
+
+    Returns:
+        The new pose, 4×4.
+    """
+    return np.asarray(pose, dtype=float) @ se3_exp(np.asarray(body_twist, dtype=float) * dt)
+
+
+def adjoint(pose: ArrayLike) -> Array:
+    """6×6 adjoint of ``T_ab``: maps a twist ``(v, ω)`` in *b* to the same twist in *a*."""
+    p = np.asarray(pose, dtype=float)
+    r, t = p[:3, :3], p[:3, 3]
+    out = np.zeros((6, 6))
+    out[:3, :3] = r
+    out[:3, 3:] = skew(t) @ r
+    out[3:, 3:] = r
+    return out
+
+
+def rotation_about(axis: ArrayLike, angle: float) -> Array:
+    """Rotation of ``angle`` (rad) about ``axis`` (any non-zero 3-vector)."""
+    a = np.asarray(axis, dtype=float)
+    n = np.linalg.norm(a)
+    if n == 0.0:
+        raise ValueError("rotation_about: the axis must be a non-zero vector, got (0, 0, 0)")
+    return so3_exp(a / n * angle)
+
+
+def is_rotation(rotation: ArrayLike, tol: float = 1e-9) -> bool:
+    """Whether ``rotation`` is orthonormal with determinant +1 (within ``tol``)."""
+    r = np.asarray(rotation, dtype=float)
+    if r.shape != (3, 3) or not np.all(np.isfinite(r)):
+        return False
+    return bool(np.allclose(r.T @ r, np.eye(3), atol=tol) and abs(np.linalg.det(r) - 1.0) < tol)
+
+
+def angle_between(a: ArrayLike, b: ArrayLike) -> float:
+    """Angle (rad, in [0, π]) between two non-zero vectors, robust for small angles."""
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    return float(np.arctan2(np.linalg.norm(np.cross(a, b)), a @ b))
