@@ -126,3 +126,15 @@ def test_adjoint_maps_twists() -> None:
 def test_rotation_about_rejects_zero_axis() -> None:
     with pytest.raises(ValueError, match="non-zero"):
         sp.rotation_about([0, 0, 0], 1.0)
+
+
+def test_quaternion_round_trip() -> None:
+    rng = np.random.default_rng(8)
+    for _ in range(200):
+        r = random_rotation(rng)
+        q = sp.quaternion_from_rotation(r)
+        assert q[0] >= 0 and abs(np.linalg.norm(q) - 1) < 1e-12
+        np.testing.assert_allclose(sp.rotation_from_quaternion(q), r, atol=1e-12)
+    for r in (np.eye(3), np.diag([1.0, -1.0, -1.0]), np.diag([-1.0, 1.0, -1.0])):
+        np.testing.assert_allclose(sp.rotation_from_quaternion(sp.quaternion_from_rotation(r)),
+                                   r, atol=1e-12)

@@ -1,0 +1,285 @@
+"""The surface-following controller: measurements in, cable velocities out.
+
+This is the part a user drops into their own loop. It knows the *nominal* robot model and
+receives only measurement values (distances, camera tag poses, optionally winch tensions) —
+never the plant's state (DESIGN.md §4). As in the paper, the cable directions in A and ʷR_p
+in L2 come from the camera's pose estimate of the platform.
+
+Per tick (:meth:`SurfaceFollowingController.update`):
+
+1. ʷT̂_p from the platform tag: ʷT̂_tag · (ᵖT_tag)⁻¹ with the nominal mounting;
+2. Â = A(ʷT̂_p) (eq. 14) and its truncated pseudo-inverse;
+3. the main task (eq. 12, 16): e1 = s − s*, J1 = L1 Â⁺ (constant eq. 4, or the full
+   sign-corrected form with normals estimated from the distances);
+4. the secondary task (eq. 17, 19): e2 = s_v − s_v*(t) against the current waypoint,
+   J2 = ᵖL2 Â⁺ with ᵖL2 = blockdiag(ʷR̂_p, L_θu);
+5. the fusion law: eq. (23)/(24), or the classic gradient projection; with measured
+   tensions, a third-priority task regulating the internal tensions (ker Âᵀ) through the
+   recursive stack of tasks;
+6. saturation of the cable velocities and of their rate of change.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal, Mapping
+
+import numpy as np
+
+from cdprfollow import control, spatial
+from cdprfollow.cdpr import Cdpr
+from cdprfollow.errors import ModelError
+from cdprfollow.tasks import DistanceTask, PoseTask, estimate_plane
+from cdprfollow.trajectory import StraightLineTrajectory, Waypoint, target_pose_from_tag
+
+Phase = Literal["waiting", "hold", "path", "arrived"]
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Gains, limits and planning parameters of :class:`SurfaceFollowingController`.
+
+    Attributes:
+        desired_distance: s* (m), eq. (12).
+        lambda1: λ1 (1/s), gain of the main task, eq. (23).
+        gain_ratio: r_λ = λ2/λ1, eq. (23).
+        law: ``"gpm"`` (eq. 24) or ``"gpm-classic"`` (gradient projection baseline).
+        interaction: ``"constant"`` (eq. 4) or ``"full"`` (normals estimated online).
+        beam: sensor beam model the full interaction matrix differentiates: ``"ray"``
+            (laser) or ``"normal"`` (ultrasonic cone, nearest echo).
+        feedforward: add the waypoint velocity to task 2 (removes the v/λ2 lag).
+        rtol: relative singular-value threshold of every pseudo-inverse.
+        max_cable_velocity: saturation of |l̇_i| (m/s), uniform scaling.
+        max_cable_acceleration: limit on |Δl̇_i|/dt (m/s²), uniform scaling.
+        period: control period (s), used by the acceleration limit.
+        v_max: cruise speed of the path (m/s).
+        a_max: acceleration of the path (m/s²).
+        waypoint_period: waypoint spacing in time (s).
+        path_start_time: when the path starts (s); before it the platform holds above the
+            start tag.
+        tension_task: regulate the internal tensions from measured tensions (3rd priority).
+        tension_gain: λ3 (1/s).
+        tension_reference: tension (N) every cable is pulled towards, least squares.
+        arrival_tolerance: distance (m) of the camera-estimated position to the goal below
+            which the controller reports "arrived" once the path has ended.
+    """
+
+    desired_distance: float = 0.2
+    lambda1: float = float(np.log(20.0) / 3.4)
+    gain_ratio: float = 1.0
+    law: Literal["gpm", "gpm-classic"] = "gpm"
+    interaction: Literal["constant", "full"] = "constant"
+    beam: Literal["ray", "normal"] = "normal"
+    feedforward: bool = True
+    rtol: float = control.DEFAULT_RTOL
+    max_cable_velocity: float = 0.1
+    max_cable_acceleration: float = 0.5
+    period: float = 0.02
+    v_max: float = 0.04
+    a_max: float = 0.04
+    waypoint_period: float = 0.1
+    path_start_time: float = 8.0
+    tension_task: bool = True
+    tension_gain: float = 2.0
+    tension_reference: float = 20.0
+    arrival_tolerance: float = 0.01
+
+    def __post_init__(self) -> None:
+        for name in ("desired_distance", "lambda1", "gain_ratio", "rtol", "max_cable_velocity",
+                     "max_cable_acceleration", "period", "v_max", "a_max", "waypoint_period",
+                     "tension_gain"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise ModelError(f"ControllerConfig.{name}: expected a finite value > 0, "
+                                 f"got {value!r}")
+        if self.law not in ("gpm", "gpm-classic"):
+            raise ModelError(f"ControllerConfig.law: expected 'gpm' or 'gpm-classic', "
+                             f"got {self.law!r}")
+
+
+@dataclass(frozen=True)
+class Measurements:
+    """What the controller receives at one tick (the latest value of each input).
+
+    Attributes:
+        time: controller clock (s).
+        distances: latest distance readings (m), shape (n,); NaN where a sensor has no reading.
+        tags: latest camera estimates ʷT̂_tag of the tags in view, by name (``"mp"``,
+            ``"start"``, ``"target"``); a tag not in view is absent.
+        tensions: measured cable tensions (N), shape (m,), or None without tension sensing.
+    """
+
+    time: float
+    distances: np.ndarray
+    tags: Mapping[str, np.ndarray] = field(default_factory=dict)
+    tensions: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """One tick's command and the quantities behind it (for logs and figures)."""
+
+    cable_velocity: np.ndarray
+    phase: Phase
+    e1: np.ndarray
+    e2: np.ndarray
+    waypoint: Waypoint | None
+    platform_pose: np.ndarray | None
+    saturation: float
+    e3: np.ndarray | None = None
+
+
+class SurfaceFollowingController:
+    """The paper's controller (Fig. 3): GPM fusion of distance sensors and a camera.
+
+    Args:
+        robot: the nominal robot model (geometry as designed, not as built).
+        sensor_positions: O_pS_i (m), shape (n, 3), in F_p.
+        mp_tag_mounting: nominal ᵖT_tag of the platform tag (4×4).
+        config: gains and limits.
+    """
+
+    def __init__(self, robot: Cdpr, sensor_positions: np.ndarray, mp_tag_mounting: np.ndarray,
+                 config: ControllerConfig | None = None) -> None:
+        self.robot = robot
+        self.config = config if config is not None else ControllerConfig()
+        self.sensor_positions = np.array(sensor_positions, dtype=float)
+        self.distance_task = DistanceTask(self.sensor_positions, self.config.desired_distance,
+                                          model=self.config.interaction, beam=self.config.beam)
+        self.pose_task = PoseTask()
+        self._tag_mounting_inv = spatial.se3_inv(np.asarray(mp_tag_mounting, dtype=float))
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every held measurement, the plan and the previous command."""
+        m = self.robot.exit_points.shape[0]
+        self._previous = np.zeros(m)
+        self._distances = np.full(self.sensor_positions.shape[0], np.nan)
+        self._hold_pose: np.ndarray | None = None
+        self._goal_pose: np.ndarray | None = None
+        self.trajectory: StraightLineTrajectory | None = None
+
+    # -- measurements --------------------------------------------------------------------------
+
+    def platform_pose_from_tag(self, tag_pose: np.ndarray) -> np.ndarray:
+        """ʷT̂_p from the platform tag's estimate, through the nominal mounting."""
+        return np.asarray(tag_pose, dtype=float) @ self._tag_mounting_inv
+
+    def _hold_distances(self, distances: np.ndarray) -> np.ndarray:
+        d = np.asarray(distances, dtype=float)
+        if d.shape != self._distances.shape:
+            raise ModelError(f"Measurements.distances: expected shape {self._distances.shape}, "
+                             f"got {d.shape}")
+        ok = np.isfinite(d)
+        self._distances = np.where(ok, d, self._distances)
+        return self._distances
+
+    # -- planning ------------------------------------------------------------------------------
+
+    def _plan(self, t: float, platform_pose: np.ndarray, tags: Mapping[str, np.ndarray]) -> None:
+        cfg = self.config
+        if self._goal_pose is None and "target" in tags:
+            self._goal_pose = target_pose_from_tag(tags["target"], cfg.desired_distance)
+        if self._hold_pose is None and self._goal_pose is not None:
+            start_tag = tags.get("start")
+            position = (target_pose_from_tag(start_tag, cfg.desired_distance)[:3, 3]
+                        if start_tag is not None else platform_pose[:3, 3])
+            self._hold_pose = spatial.make_pose(self._goal_pose[:3, :3], position)
+        if (self.trajectory is None and self._goal_pose is not None
+                and t >= cfg.path_start_time):
+            self.trajectory = StraightLineTrajectory(
+                platform_pose[:3, 3], self._goal_pose[:3, 3], self._goal_pose[:3, :3],
+                cfg.v_max, cfg.a_max, start_time=t, waypoint_period=cfg.waypoint_period)
+
+    def _waypoint(self, t: float) -> tuple[Waypoint, Phase]:
+        if self.trajectory is not None:
+            wp = self.trajectory.waypoint(t)
+            return wp, ("path" if t < self.trajectory.end_time else "arrived")
+        assert self._hold_pose is not None
+        wp = Waypoint(time=t, position=self._hold_pose[:3, 3].copy(),
+                      rotation=self._hold_pose[:3, :3].copy(), velocity=np.zeros(3))
+        return wp, "hold"
+
+    # -- the law -------------------------------------------------------------------------------
+
+    def update(self, measurements: Measurements) -> ControlOutput:
+        """Compute the cable velocities (m/s) for one control tick.
+
+        Until the first distance readings, platform pose and target tag have arrived, the
+        command is zero (phase ``"waiting"``).
+        """
+        cfg = self.config
+        t = float(measurements.time)
+        distances = self._hold_distances(measurements.distances)
+        tags = measurements.tags
+        n, m = self.sensor_positions.shape[0], self.robot.exit_points.shape[0]
+        if "mp" not in tags or not np.all(np.isfinite(distances)):
+            return self._finish(np.zeros(m), "waiting", np.full(n, np.nan), np.full(6, np.nan),
+                                None, None)
+        pose = self.platform_pose_from_tag(tags["mp"])
+        self._plan(t, pose, tags)
+        if self._hold_pose is None:
+            return self._finish(np.zeros(m), "waiting", self.distance_task.error(distances),
+                                np.full(6, np.nan), None, pose)
+        waypoint, phase = self._waypoint(t)
+        desired = spatial.make_pose(waypoint.rotation, waypoint.position)
+
+        a = self.robot.jacobian(pose)
+        a_pinv = control.truncated_pinv(a, cfg.rtol)
+        e1 = self.distance_task.error(distances)
+        normals = None
+        if cfg.interaction == "full":
+            normal, _ = estimate_plane(self.sensor_positions, distances)
+            normals = np.tile(normal, (n, 1))
+        j1 = self.distance_task.jacobian(a_pinv, distances, normals)
+        e2 = self.pose_task.error(pose, desired)
+        j2 = self.pose_task.jacobian(a_pinv, pose, desired)
+        lambda2 = cfg.lambda1 * cfg.gain_ratio
+        e2_eff = e2.copy()
+        if cfg.feedforward and phase == "path":
+            e2_eff[:3] -= waypoint.velocity / lambda2
+
+        e3 = None
+        if cfg.law == "gpm-classic":
+            u = control.classic_gpm_velocity(j1, e1, j2, e2_eff, cfg.lambda1, lambda2,
+                                             rtol=cfg.rtol)
+        elif cfg.tension_task and measurements.tensions is not None \
+                and np.all(np.isfinite(measurements.tensions)):
+            j3, e3 = self._tension_task(pose, a, np.asarray(measurements.tensions, dtype=float))
+            u = control.stack_of_tasks(
+                [j1, j2, j3], [-cfg.lambda1 * e1, -lambda2 * e2_eff, -cfg.tension_gain * e3],
+                rtol=cfg.rtol)
+        else:
+            u = control.gpm_velocity(j1, e1, j2, e2_eff, cfg.lambda1, cfg.gain_ratio,
+                                     rtol=cfg.rtol)
+        return self._finish(u, phase, e1, e2, waypoint, pose, e3)
+
+    def _tension_task(self, pose: np.ndarray, a: np.ndarray,
+                      tensions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Third task: internal tensions towards the reference, in ker(Âᵀ).
+
+        e3 = Nᵀ (t − t_ref), N an orthonormal basis of ker(Âᵀ). Paying out cable at rate u
+        with the platform at its new equilibrium changes the tensions by
+        ṫ = −K (I − Â (ÂᵀKÂ)⁻¹ ÂᵀK) u, K = diag(EA/l) (quasi-static, geometric stiffness
+        neglected), hence J3 = −Nᵀ K (I − Â (ÂᵀKÂ)⁻¹ ÂᵀK).
+        """
+        lengths, _ = self.robot.inverse_kinematics(pose)
+        k = self.robot.stiffness / lengths
+        ka = k[:, None] * a
+        rigid = np.linalg.solve(a.T @ ka, ka.T)          # (ÂᵀKÂ)⁻¹ ÂᵀK, 6×m
+        compliance = np.eye(a.shape[0]) - a @ rigid
+        n_basis = self.robot.internal_tension_basis(pose)
+        j3 = -(n_basis.T * k) @ compliance
+        e3 = n_basis.T @ (tensions - self.config.tension_reference)
+        return j3, e3
+
+    def _finish(self, u: np.ndarray, phase: Phase, e1: np.ndarray, e2: np.ndarray,
+                waypoint: Waypoint | None, pose: np.ndarray | None,
+                e3: np.ndarray | None = None) -> ControlOutput:
+        cfg = self.config
+        if not np.all(np.isfinite(u)):
+            u = np.zeros_like(u)
+        u, scale = control.saturate(u, cfg.max_cable_velocity)
+        u = control.rate_limit(u, self._previous, cfg.max_cable_acceleration, cfg.period)
+        self._previous = u
+        return ControlOutput(u, phase, e1, e2, waypoint, pose, scale, e3)

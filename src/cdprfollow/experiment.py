@@ -1,0 +1,280 @@
+"""Build a run from a scenario, run it, and write its outputs.
+
+Truth and belief are built apart (DESIGN.md §4): the *world* gets the true robot (nominal
+geometry plus drawn errors), the true surface, the sensors with their drawn offsets and the
+camera with its drawn biases; the *controller* gets the nominal robot, the nominal sensor
+layout and the nominal tag mounting, and nothing else.
+
+Random draws come from independent streams of one seed (``numpy.random.SeedSequence``), so
+changing, say, the camera model does not change the drawn robot errors.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cdprfollow import figures, robots, spatial
+from cdprfollow.cdpr import Cdpr
+from cdprfollow.controller import ControllerConfig, SurfaceFollowingController
+from cdprfollow.errors import ScenarioError
+from cdprfollow.log import RunLog
+from cdprfollow.metrics import MetricSettings, compute_metrics
+from cdprfollow.plants import ElasticPlant, KinematicPlant, Plant
+from cdprfollow.report import outcome_checks, write_report
+from cdprfollow.scenario import Scenario
+from cdprfollow.sensors.camera import CameraSpec, StatisticalCamera, TagSpec, look_at
+from cdprfollow.sensors.distance import DistanceSensorArray, DistanceSensorSpec
+from cdprfollow.simulation import Rates, World, simulate
+from cdprfollow.surfaces import Plane, Surface, fuselage_scene
+
+LEVEL = np.diag([1.0, -1.0, -1.0])
+"""ʷR_p of a level platform (z_p down, DESIGN.md §1)."""
+
+_STREAMS = ("robot", "lengths", "sensors", "camera", "tension_noise")
+
+
+def _rng_streams(seed: int) -> dict[str, np.random.Generator]:
+    children = np.random.SeedSequence(seed).spawn(len(_STREAMS))
+    return {name: np.random.default_rng(c) for name, c in zip(_STREAMS, children)}
+
+
+def nominal_robot(s: Scenario) -> Cdpr:
+    """The controller's model of the robot (as designed)."""
+    base = robots.acrobot(mass=s.robot.mass, stiffness=s.robot.stiffness)
+    return dataclasses.replace(base, center_of_mass=np.asarray(s.robot.center_of_mass),
+                               tension_min=s.robot.tension_min, tension_max=s.robot.tension_max)
+
+
+def build_surface(s: Scenario) -> Surface:
+    """The true surface of the scenario."""
+    if s.surface.kind == "plane":
+        return Plane(point=(0.0, 0.0, 0.0), normal=(0.0, 0.0, 1.0))
+    return fuselage_scene(crease_y=s.surface.crease_y, radius=s.surface.radius,
+                          crease_slope_deg=s.surface.crease_slope_deg)
+
+
+def tag_pose_on_surface(surface: Surface, xy: list[float], yaw_deg: float = 0.0) -> np.ndarray:
+    """ʷT_tag of a tag stuck on the surface at (x, y): z_tag along the outward normal, x_tag
+    along x_w projected on the tangent plane, then turned by ``yaw_deg`` about the normal."""
+    x, y = float(xy[0]), float(xy[1])
+    z = float(surface.height(np.array([x]), np.array([y]))[0])
+    p = np.array([x, y, z])
+    n = surface.normal(p[None, :])[0]
+    ex = np.array([1.0, 0.0, 0.0]) - n[0] * n
+    ex /= np.linalg.norm(ex)
+    r = np.column_stack([ex, np.cross(n, ex), n])
+    r = spatial.rotation_about(n, math.radians(yaw_deg)) @ r
+    return spatial.make_pose(r, p)
+
+
+def initial_pose(s: Scenario) -> np.ndarray:
+    """The platform's initial pose: position, then roll/pitch/yaw (about x_w, y_w, z_w)
+    applied to the level orientation."""
+    roll, pitch, yaw = np.radians(s.initial.rpy_deg)
+    r = (spatial.rotation_about([0, 0, 1], yaw) @ spatial.rotation_about([0, 1, 0], pitch)
+         @ spatial.rotation_about([1, 0, 0], roll) @ LEVEL)
+    return spatial.make_pose(r, s.initial.position)
+
+
+def mp_tag_mounting(s: Scenario) -> np.ndarray:
+    """Nominal ᵖT_tag of the platform tag: on the face that looks at the camera (+y_p),
+    z_tag = +y_p, x_tag = x_p."""
+    r = np.column_stack([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+    return spatial.make_pose(r, s.tags.mp_position)
+
+
+def controller_config(s: Scenario) -> ControllerConfig:
+    """The controller's configuration from the scenario."""
+    return ControllerConfig(
+        desired_distance=s.task.desired_distance, lambda1=s.lambda1,
+        gain_ratio=s.task.gain_ratio, law=s.task.law, interaction=s.task.interaction,
+        beam="normal" if s.sensors.kind == "ultrasonic" else "ray",
+        feedforward=s.task.feedforward, rtol=s.task.rtol,
+        max_cable_velocity=s.control.max_cable_velocity,
+        max_cable_acceleration=s.control.max_cable_acceleration, period=s.control.period,
+        v_max=s.trajectory.v_max, a_max=s.trajectory.a_max,
+        waypoint_period=s.trajectory.waypoint_period, path_start_time=s.trajectory.start_time,
+        tension_task=s.control.tension.enabled, tension_gain=s.control.tension.gain,
+        tension_reference=s.control.tension.reference)
+
+
+@dataclass
+class Experiment:
+    """Everything a run needs, built from one scenario."""
+
+    scenario: Scenario
+    world: World
+    controller: SurfaceFollowingController
+    rates: Rates
+    metric_settings: MetricSettings
+
+
+def build_experiment(s: Scenario) -> Experiment:
+    """Build the world (truth) and the controller (belief) of a scenario."""
+    rng = _rng_streams(s.simulation.seed)
+    nominal = nominal_robot(s)
+    err = s.robot.errors
+    true_robot = nominal.with_errors(rng["robot"], err.exit_point_std, err.anchor_std,
+                                     err.stiffness_rel_std)
+    surface = build_surface(s)
+    t0 = initial_pose(s)
+    plant: Plant
+    if s.plant.model == "kinematic":
+        plant = KinematicPlant(true_robot, t0)
+    else:
+        ref = np.full(true_robot.n_cables, s.control.tension.reference)
+        tensions0 = true_robot.tension_distribution(t0, reference=ref)
+        offsets = rng["lengths"].normal(0.0, err.length_offset_std, true_robot.n_cables)
+        plant = ElasticPlant(true_robot, t0, tensions0, length_offsets=offsets)
+    sc = s.sensors
+    spec = DistanceSensorSpec(kind=sc.kind, cone_half_angle=math.radians(sc.cone_half_angle_deg),
+                              noise_std=sc.noise_std, quantum=sc.quantum,
+                              calibration_std=sc.calibration_std, period=sc.period,
+                              latency=sc.latency, min_range=sc.min_range, max_range=sc.max_range)
+    positions = np.asarray(sc.positions, dtype=float)
+    sensors = DistanceSensorArray(positions, spec, rng=rng["sensors"])
+    tags = {"start": tag_pose_on_surface(surface, s.tags.start.xy, s.tags.start.yaw_deg),
+            "target": tag_pose_on_surface(surface, s.tags.target.xy, s.tags.target.yaw_deg)}
+    cam_spec = CameraSpec(pose=look_at(s.camera.position, s.camera.look_at),
+                          period=s.camera.period, latency=s.camera.latency)
+    cam_spec = cam_spec.scaled(bias=s.camera.error_scale, noise=s.camera.error_scale)
+    camera = StatisticalCamera(cam_spec, [TagSpec("start", s.tags.start.size),
+                                          TagSpec("target", s.tags.target.size),
+                                          TagSpec("mp", s.tags.mp_size, on_platform=True)],
+                               rng["camera"])
+    mounting = mp_tag_mounting(s)
+    world = World(plant=plant, surface=surface, sensors=sensors, camera=camera, tag_poses=tags,
+                  mp_tag_mounting=mounting,
+                  tension_noise_std=(s.control.tension.noise_std
+                                     if s.plant.model == "elastic" else None),
+                  rng=rng["tension_noise"])
+    controller = SurfaceFollowingController(nominal, positions, mounting, controller_config(s))
+    rates = Rates(control_period=s.control.period, sensor_period=sc.period,
+                  sensor_latency=sc.latency, camera_period=s.camera.period,
+                  camera_latency=s.camera.latency)
+    settings = MetricSettings(desired_distance=s.task.desired_distance,
+                              settling_band=s.task.settling_band,
+                              path_start_time=s.trajectory.start_time)
+    return Experiment(s, world, controller, rates, settings)
+
+
+@dataclass
+class RunResult:
+    """What a run produced."""
+
+    experiment: Experiment
+    log: RunLog
+    metrics: dict[str, Any]
+    out_dir: Path | None
+
+
+def prepare_out_dir(out_dir: Path, force: bool) -> None:
+    """Create ``out_dir``; refuse one that already holds a run unless ``force``."""
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ScenarioError(f"--out {out_dir}: exists and is not a directory")
+    if (out_dir / "metrics.json").exists() and not force:
+        raise ScenarioError(f"--out {out_dir}: already holds a run; choose another directory "
+                            f"or pass --force to overwrite it")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        probe = out_dir / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise ScenarioError(f"--out {out_dir}: not writable ({exc.strerror})") from None
+
+
+def run_experiment(s: Scenario, out_dir: Path | None = None, *, force: bool = False,
+                   make_figures: bool = True) -> RunResult:
+    """Run a scenario; with ``out_dir``, write log, metrics, figures and report there.
+
+    Args:
+        s: the scenario.
+        out_dir: output directory (None: in memory only).
+        force: overwrite a directory that already holds a run.
+        make_figures: draw the figures and the report (needs ``out_dir``).
+
+    Returns:
+        The run's log and metrics.
+    """
+    if out_dir is not None:
+        out_dir = Path(out_dir)
+        prepare_out_dir(out_dir, force)
+    exp = build_experiment(s)
+    w = exp.world
+    log = RunLog(w.sensors.positions.shape[0], w.plant.robot.n_cables,
+                 path=(out_dir / "log.csv") if out_dir is not None else None,
+                 desired_distance=s.task.desired_distance)
+    start = time.perf_counter()
+    try:
+        simulate(w, exp.controller, s.simulation.duration, exp.rates, log)
+    finally:
+        log.close()
+    wall = time.perf_counter() - start
+    metrics = compute_metrics(log, w.sensors, w.surface, exp.metric_settings)
+    band_low = s.robot.tension_min + s.robot.tension_margin
+    metrics.update({
+        "scenario": s.name, "seed": s.simulation.seed, "simulated_time_s": s.simulation.duration,
+        "wall_time_s": wall, "real_time_factor": s.simulation.duration / wall,
+        "lambda1": s.lambda1, "designed_settling_time_s": s.task.settling_time,
+        "tension_band_n": [band_low, s.robot.tension_max],
+        "calibration_offsets_mm": [float(v) * 1e3 for v in w.sensors.calibration_offsets],
+    })
+    metrics["checks"] = {c.name: c.passed for c in outcome_checks(metrics, s.task.settling_time)}
+    if out_dir is not None:
+        (out_dir / "metrics.json").write_text(json.dumps(_jsonable(metrics), indent=2) + "\n")
+        (out_dir / "scenario.json").write_text(json.dumps(s.to_dict(), indent=2) + "\n")
+        if make_figures:
+            draw_figures(exp, log, metrics, out_dir)
+            write_report(out_dir, s.name, metrics, s.task.settling_time, notes=report_notes(s))
+    return RunResult(exp, log, metrics, out_dir)
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, (np.floating, np.integer)):
+        return _jsonable(x.item())
+    return x
+
+
+def report_notes(s: Scenario) -> list[str]:
+    """Notes printed in the report about how this simulation relates to the paper."""
+    return [
+        f"λ1 = ln(1/{s.task.settling_band:g})/{s.task.settling_time:g} s = {s.lambda1:.3f} 1/s "
+        f"(the paper gives the settling time, not the gain); r_λ = {s.task.gain_ratio:g}.",
+        f"Plant: {s.plant.model}; the true robot differs from the controller's model "
+        f"(exit points σ {s.robot.errors.exit_point_std * 1e3:g} mm, anchors σ "
+        f"{s.robot.errors.anchor_std * 1e3:g} mm, EA σ {s.robot.errors.stiffness_rel_std:.0%}).",
+        "Camera: statistical model with per-run biases that do not cancel between the "
+        "platform tag and the target tag (DESIGN.md §5).",
+        "Distance errors are against ground truth (true beams on the true surface); the "
+        "floors are what the drawn calibration offsets alone impose.",
+    ]
+
+
+def draw_figures(exp: Experiment, log: RunLog, metrics: dict[str, Any], out_dir: Path) -> None:
+    """Draw every figure of a run into ``out_dir``."""
+    s = exp.scenario
+    ts = s.trajectory.start_time
+    figures.fig6_distance_error(log, metrics, ts, out_dir / "fig6_distance_error.png")
+    figures.fig7a_vision_position(log, metrics, ts, out_dir / "fig7a_vision_position.png")
+    figures.fig7b_vision_rotation(log, metrics, ts, out_dir / "fig7b_vision_rotation.png")
+    figures.fig8_ground_truth(log, metrics, ts, out_dir / "fig8_ground_truth.png")
+    figures.side_view(log, exp.world.surface, exp.world.sensors.positions,
+                      exp.world.tag_poses, out_dir / "side_view.png")
+    figures.truth(log, metrics, ts, out_dir / "truth.png")
+    figures.tensions(log, (s.robot.tension_min, s.robot.tension_margin, s.robot.tension_max),
+                     metrics, ts, out_dir / "tensions.png")

@@ -1,0 +1,177 @@
+"""The run report: this run's numbers next to the paper's, with the figures.
+
+Writes ``report.md`` (figures linked) and ``report.html`` (one self-contained file, figures
+embedded).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from cdprfollow.metrics import PAPER
+
+
+@dataclass(frozen=True)
+class Check:
+    """One outcome check of the experiment: a name, the rule, and whether it holds."""
+
+    name: str
+    rule: str
+    passed: bool
+
+
+def outcome_checks(m: dict[str, Any], designed_settling: float) -> list[Check]:
+    """The experiment's acceptance checks, evaluated on a run's metrics."""
+    def ok(x: Any) -> bool:
+        return isinstance(x, (int, float)) and math.isfinite(x)
+
+    st = m["settling_time_s"]
+    fde = m["final_distance_error_mm"]
+    checks = [
+        Check("settling time", f"2.5 s ≤ τ ≤ 4.5 s (designed {designed_settling:g} s, paper 3.4 s)",
+              ok(st) and 2.5 <= st <= 4.5),
+        Check("reconvergence after the crease", "≤ 4 s",
+              ok(m["reconvergence_time_s"]) and m["reconvergence_time_s"] <= 4.0
+              and m["reconverged"]),
+        Check("final distance error", "|e_dist| ≤ 3 mm",
+              ok(fde) and abs(fde) <= 3.0),
+        Check("distance error vs sensing floor", "||e_dist| − floor| ≤ 1 mm",
+              ok(fde) and abs(abs(fde) - m["distance_floor_mm"]) <= 1.0),
+        Check("orientation vs sensing floor", "|error − floor| ≤ 0.5°",
+              ok(m["final_orientation_error_deg"])
+              and abs(m["final_orientation_error_deg"] - m["orientation_floor_deg"]) <= 0.5),
+        Check("tensions", f"within [t_min + margin, t_max] = [{m['tension_band_n'][0]:g}, "
+              f"{m['tension_band_n'][1]:g}] N",
+              (not ok(m["tension_min_n"]))
+              or (m["tension_min_n"] >= m["tension_band_n"][0]
+                  and m["tension_max_n"] <= m["tension_band_n"][1])),
+        Check("accuracy ratio", "vision error / distance error ≥ 15 (paper: > 15)",
+              ok(m["accuracy_ratio"]) and m["accuracy_ratio"] >= 15.0),
+        Check("completed", "the path ran to its end", bool(m["completed"])),
+    ]
+    if "real_time_factor" in m:
+        checks.append(Check("speed", "wall time ≤ 1/50 of simulated time",
+                            m["real_time_factor"] >= 50.0))
+    return checks
+
+
+def _fmt(x: Any, nd: int = 2) -> str:
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    if isinstance(x, (list, tuple)):
+        return "(" + ", ".join(_fmt(v, nd) for v in x) + ")"
+    if isinstance(x, float):
+        return "—" if not math.isfinite(x) else f"{x:.{nd}f}"
+    return str(x)
+
+
+def comparison_rows(m: dict[str, Any]) -> list[tuple[str, str, str, str]]:
+    """(quantity, this run, paper, note) rows of the side-by-side table."""
+    p = PAPER
+    return [
+        ("settling time on the plane (s)", _fmt(m["settling_time_s"]), _fmt(p["settling_time_s"]),
+         f"band {m['settling_band_mm']:.1f} mm (5 % of the initial error)"),
+        ("final distance error e_dist (mm)", _fmt(m["final_distance_error_mm"]),
+         _fmt(p["final_distance_error_mm"]), "ours: truth, mean of beams − s*"),
+        ("sensing floor of e_dist (mm)", _fmt(m["distance_floor_mm"]), "—",
+         "from this run's calibration offsets"),
+        ("final orientation error (deg)", _fmt(m["final_orientation_error_deg"]), "—",
+         f"floor {m['orientation_floor_deg']:.2f}°"),
+        ("vision position error e_p (mm), eq. 25", _fmt(m["vision_position_error_mm"]),
+         _fmt(p["vision_position_error_mm"]), "camera vs truth in F_t"),
+        ("vision offsets x, y, z (mm)", _fmt(m["vision_offset_mm"], 0), "(35, 50, 36)",
+         "paper: norm 71 mm but e_p = 50 mm"),
+        ("accuracy ratio e_p / e_dist", _fmt(m["accuracy_ratio"], 1), "> 15", ""),
+        ("camera z of the platform at the end (mm)", _fmt(m["camera_final_z_mm"], 0),
+         _fmt(p["camera_final_z_mm"], 0), "true s* = 200 mm"),
+        ("camera x, y at the end (mm)",
+         _fmt(m["camera_final_position_mm"][:2], 1), "±10", ""),
+        ("true tangential position error (mm)", _fmt(m["final_position_error_mm"], 1), "—",
+         "not measured in the paper"),
+        ("max transient at the crease (mm)", _fmt(m["max_transient_mm"]), "—", "Fig. 6"),
+        ("reconvergence after the crease (s)", _fmt(m["reconvergence_time_s"]), "—", ""),
+        ("e1 back under 1 mm for good at (s)", _fmt(m["e1_converged_time_s"], 1),
+         f"{p['e1_converged_time_s']:g}", "paper: t ≥ 17 s"),
+        ("steady RMS of e1 (mm)", _fmt(m["steady_rms_mm"], 3), "—", "last 5 s"),
+        ("tensions min / max (N)", f"{_fmt(m['tension_min_n'], 1)} / {_fmt(m['tension_max_n'], 1)}",
+         "0–80 (limits)", ""),
+    ]
+
+
+FIGURES = [
+    ("fig6_distance_error.png", "Fig. 6 — distance error e1 measured by the sensors"),
+    ("fig7a_vision_position.png", "Fig. 7a — platform position in F_t, camera"),
+    ("fig7b_vision_rotation.png", "Fig. 7b — platform θu in F_t, camera"),
+    ("fig8_ground_truth.png", "Fig. 8 — ground truth against the camera"),
+    ("side_view.png", "Side view of the path over the surface"),
+    ("truth.png", "True distance and parallelism"),
+    ("tensions.png", "Cable tensions"),
+]
+
+
+def write_report(out_dir: Path, scenario_name: str, metrics: dict[str, Any],
+                 designed_settling: float, notes: list[str] | None = None) -> tuple[Path, Path]:
+    """Write ``report.md`` and ``report.html`` into ``out_dir``; return their paths."""
+    rows = comparison_rows(metrics)
+    checks = outcome_checks(metrics, designed_settling)
+    md = [f"# cdpr-follow run: {scenario_name}", "",
+          f"Seed {metrics.get('seed', '?')}, {metrics.get('simulated_time_s', float('nan')):.1f} s "
+          f"simulated in {metrics.get('wall_time_s', float('nan')):.2f} s of wall time "
+          f"(real-time factor {metrics.get('real_time_factor', float('nan')):.0f}×).", "",
+          "## This run next to the paper", "",
+          "| quantity | this run | paper | note |", "|---|---|---|---|"]
+    md += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows]
+    md += ["", "## Outcome checks", "", "| check | rule | result |", "|---|---|---|"]
+    md += [f"| {c.name} | {c.rule} | {'pass' if c.passed else '**FAIL**'} |" for c in checks]
+    if notes:
+        md += ["", "## Notes", ""] + [f"- {n}" for n in notes]
+    md += ["", "## Figures", ""]
+    md += [f"### {title}\n\n![{title}]({name})\n" for name, title in FIGURES
+           if (out_dir / name).exists()]
+    md_path = out_dir / "report.md"
+    md_path.write_text("\n".join(md) + "\n", encoding="utf-8")
+
+    def img(name: str) -> str:
+        data = base64.b64encode((out_dir / name).read_bytes()).decode("ascii")
+        return f'<img alt="{html.escape(name)}" src="data:image/png;base64,{data}">'
+
+    table = "".join(f"<tr><td>{html.escape(a)}</td><td>{html.escape(b)}</td>"
+                    f"<td>{html.escape(c)}</td><td>{html.escape(d)}</td></tr>" for a, b, c, d in rows)
+    check_rows = "".join(
+        f"<tr><td>{html.escape(c.name)}</td><td>{html.escape(c.rule)}</td>"
+        f"<td class={'pass' if c.passed else 'fail'}>{'pass' if c.passed else 'FAIL'}</td></tr>"
+        for c in checks)
+    figs = "".join(f"<figure>{img(name)}<figcaption>{html.escape(title)}</figcaption></figure>"
+                   for name, title in FIGURES if (out_dir / name).exists())
+    note_html = ("<h2>Notes</h2><ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in notes)
+                 + "</ul>") if notes else ""
+    page = f"""<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><title>cdpr-follow: {html.escape(scenario_name)}</title>
+<style>
+body {{ font-family: system-ui, sans-serif; max-width: 60rem; margin: 2rem auto; padding: 0 1rem;
+       color: #222; }}
+table {{ border-collapse: collapse; margin: 1rem 0; width: 100%; font-size: 0.92rem; }}
+td, th {{ border: 1px solid #ccc; padding: 0.3rem 0.5rem; text-align: left; }}
+th {{ background: #f2f2f2; }}
+td.pass {{ color: #176b1d; font-weight: 600; }} td.fail {{ color: #b00020; font-weight: 700; }}
+figure {{ margin: 1.5rem 0; }} img {{ max-width: 100%; }}
+figcaption {{ color: #555; font-size: 0.9rem; }}
+</style></head><body>
+<h1>cdpr-follow run: {html.escape(scenario_name)}</h1>
+<p>{html.escape(md[2])}</p>
+<h2>This run next to the paper</h2>
+<table><tr><th>quantity</th><th>this run</th><th>paper</th><th>note</th></tr>{table}</table>
+<h2>Outcome checks</h2>
+<table><tr><th>check</th><th>rule</th><th>result</th></tr>{check_rows}</table>
+{note_html}
+<h2>Figures</h2>{figs}
+</body></html>
+"""
+    html_path = out_dir / "report.html"
+    html_path.write_text(page, encoding="utf-8")
+    return md_path, html_path
