@@ -59,13 +59,13 @@ class ControllerConfig:
             start tag.
         tension_task: regulate the internal tensions from measured tensions (3rd priority).
         tension_gain: λ3 (1/s).
-        tension_reference: tension (N) every cable is pulled towards, least squares.
+        tension_update_period: how often (s) the target tension distribution is recomputed.
         arrival_tolerance: distance (m) of the camera-estimated position to the goal below
             which the controller reports "arrived" once the path has ended.
     """
 
     desired_distance: float = 0.2
-    lambda1: float = float(np.log(20.0) / 3.4)
+    lambda1: float = float(np.log(50.0) / 3.4)
     gain_ratio: float = 1.0
     law: Literal["gpm", "gpm-classic"] = "gpm"
     interaction: Literal["constant", "full"] = "constant"
@@ -81,7 +81,7 @@ class ControllerConfig:
     path_start_time: float = 8.0
     tension_task: bool = True
     tension_gain: float = 2.0
-    tension_reference: float = 20.0
+    tension_update_period: float = 0.2
     arrival_tolerance: float = 0.01
 
     def __post_init__(self) -> None:
@@ -155,6 +155,8 @@ class SurfaceFollowingController:
         m = self.robot.exit_points.shape[0]
         self._previous = np.zeros(m)
         self._distances = np.full(self.sensor_positions.shape[0], np.nan)
+        self._tension_target: np.ndarray | None = None
+        self._tension_target_time = -np.inf
         self._hold_pose: np.ndarray | None = None
         self._goal_pose: np.ndarray | None = None
         self.trajectory: StraightLineTrajectory | None = None
@@ -224,8 +226,12 @@ class SurfaceFollowingController:
         waypoint, phase = self._waypoint(t)
         desired = spatial.make_pose(waypoint.rotation, waypoint.position)
 
-        a = self.robot.jacobian(pose)
-        a_pinv = control.truncated_pinv(a, cfg.rtol)
+        lengths, u_p = self.robot.inverse_kinematics(pose)
+        a = np.hstack([u_p, np.cross(self.robot.anchors, u_p)])   # eq. (14)
+        # One SVD of Â gives both its truncated pseudo-inverse and ker(Âᵀ).
+        uu, sv, vt = np.linalg.svd(a, full_matrices=True)
+        rank = int(np.sum(sv > cfg.rtol * sv[0]))
+        a_pinv = (vt[:rank].T / sv[:rank]) @ uu[:, :rank].T
         e1 = self.distance_task.error(distances)
         normals = None
         if cfg.interaction == "full":
@@ -245,7 +251,8 @@ class SurfaceFollowingController:
                                              rtol=cfg.rtol)
         elif cfg.tension_task and measurements.tensions is not None \
                 and np.all(np.isfinite(measurements.tensions)):
-            j3, e3 = self._tension_task(pose, a, np.asarray(measurements.tensions, dtype=float))
+            j3, e3 = self._tension_task(t, pose, a, lengths, uu[:, rank:],
+                                        np.asarray(measurements.tensions, dtype=float))
             u = control.stack_of_tasks(
                 [j1, j2, j3], [-cfg.lambda1 * e1, -lambda2 * e2_eff, -cfg.tension_gain * e3],
                 rtol=cfg.rtol)
@@ -254,23 +261,32 @@ class SurfaceFollowingController:
                                      rtol=cfg.rtol)
         return self._finish(u, phase, e1, e2, waypoint, pose, e3)
 
-    def _tension_task(self, pose: np.ndarray, a: np.ndarray,
+    def _tension_task(self, t: float, pose: np.ndarray, a: np.ndarray, lengths: np.ndarray,
+                      n_basis: np.ndarray,
                       tensions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Third task: internal tensions towards the reference, in ker(Âᵀ).
+        """Third task: internal tensions towards the largest-margin distribution, in ker(Âᵀ).
 
-        e3 = Nᵀ (t − t_ref), N an orthonormal basis of ker(Âᵀ). Paying out cable at rate u
-        with the platform at its new equilibrium changes the tensions by
-        ṫ = −K (I − Â (ÂᵀKÂ)⁻¹ ÂᵀK) u, K = diag(EA/l) (quasi-static, geometric stiffness
-        neglected), hence J3 = −Nᵀ K (I − Â (ÂᵀKÂ)⁻¹ ÂᵀK).
+        A suspended robot cannot raise all its tensions at once (their vertical components
+        carry the weight), but it can choose how its cables share the load. The target t* is
+        the distribution with the largest margin to the tension limits at the estimated pose
+        (:meth:`Cdpr.tension_feasibility`, a small LP recomputed every
+        ``tension_update_period``). With N an orthonormal basis of ker(Âᵀ) (self-stress
+        directions), e3 = Nᵀ (t − t*). Paying out cable at rate u with the platform at its new
+        equilibrium changes the tensions by ṫ = −K (I − Â (ÂᵀKÂ)⁻¹ ÂᵀK) u with
+        K = diag(EA/l) (quasi-static, geometric stiffness neglected), hence
+        J3 = −Nᵀ K (I − Â (ÂᵀKÂ)⁻¹ ÂᵀK). The task acts only in the null space of the two
+        others, which is ker(Âᵀ): it does not move the platform (to first order).
         """
-        lengths, _ = self.robot.inverse_kinematics(pose)
+        if self._tension_target is None or t - self._tension_target_time \
+                >= self.config.tension_update_period - 1e-9:
+            self._tension_target = self.robot.tension_feasibility(pose).tensions
+            self._tension_target_time = t
         k = self.robot.stiffness / lengths
         ka = k[:, None] * a
         rigid = np.linalg.solve(a.T @ ka, ka.T)          # (ÂᵀKÂ)⁻¹ ÂᵀK, 6×m
         compliance = np.eye(a.shape[0]) - a @ rigid
-        n_basis = self.robot.internal_tension_basis(pose)
         j3 = -(n_basis.T * k) @ compliance
-        e3 = n_basis.T @ (tensions - self.config.tension_reference)
+        e3 = n_basis.T @ (tensions - self._tension_target)
         return j3, e3
 
     def _finish(self, u: np.ndarray, phase: Phase, e1: np.ndarray, e2: np.ndarray,

@@ -86,8 +86,8 @@ def initial_pose(s: Scenario) -> np.ndarray:
 
 def mp_tag_mounting(s: Scenario) -> np.ndarray:
     """Nominal ᵖT_tag of the platform tag: on the face that looks at the camera (+y_p),
-    z_tag = +y_p, x_tag = x_p."""
-    r = np.column_stack([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+    z_tag = +y_p, x_tag = x_p, y_tag = z_tag × x_tag = −z_p."""
+    r = np.column_stack([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
     return spatial.make_pose(r, s.tags.mp_position)
 
 
@@ -102,8 +102,7 @@ def controller_config(s: Scenario) -> ControllerConfig:
         max_cable_acceleration=s.control.max_cable_acceleration, period=s.control.period,
         v_max=s.trajectory.v_max, a_max=s.trajectory.a_max,
         waypoint_period=s.trajectory.waypoint_period, path_start_time=s.trajectory.start_time,
-        tension_task=s.control.tension.enabled, tension_gain=s.control.tension.gain,
-        tension_reference=s.control.tension.reference)
+        tension_task=s.control.tension.enabled, tension_gain=s.control.tension.gain)
 
 
 @dataclass
@@ -130,8 +129,7 @@ def build_experiment(s: Scenario) -> Experiment:
     if s.plant.model == "kinematic":
         plant = KinematicPlant(true_robot, t0)
     else:
-        ref = np.full(true_robot.n_cables, s.control.tension.reference)
-        tensions0 = true_robot.tension_distribution(t0, reference=ref)
+        tensions0 = true_robot.tension_feasibility(t0).tensions
         offsets = rng["lengths"].normal(0.0, err.length_offset_std, true_robot.n_cables)
         plant = ElasticPlant(true_robot, t0, tensions0, length_offsets=offsets)
     sc = s.sensors

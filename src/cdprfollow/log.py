@@ -82,6 +82,10 @@ class RunLog:
         self._file = None
         self._writer: Any = None
         self._target_estimate: np.ndarray | None = None
+        self._target_estimate_inv = np.eye(4)
+        self._desired_rotation = np.eye(3)
+        self._target_true: np.ndarray | None = None
+        self._target_true_inv = np.eye(4)
         if path is not None:
             self._file = open(path, "w", newline="", encoding="utf-8")  # noqa: SIM115
             self._writer = csv.writer(self._file)
@@ -98,18 +102,23 @@ class RunLog:
         dist_err = float(np.mean(true_d) - self.desired_distance)
         tilt = _tilt(pose, world.surface)
         target_true = world.tag_poses.get("target")
-        if "target" in meas.tags:
-            self._target_estimate = meas.tags["target"]
+        estimate = meas.tags.get("target")
+        if estimate is not None and estimate is not self._target_estimate:
+            # cache what depends only on the (held) target estimate
+            self._target_estimate = estimate
+            self._target_estimate_inv = spatial.se3_inv(estimate)
+            self._desired_rotation = target_pose_from_tag(estimate, self.desired_distance)[:3, :3]
         gt = [np.nan] * 3
         if target_true is not None:
-            gt = list(spatial.se3_inv(target_true)[:3, :3] @ pose[:3, 3]
-                      + spatial.se3_inv(target_true)[:3, 3])
+            if target_true is not self._target_true:
+                self._target_true = target_true
+                self._target_true_inv = spatial.se3_inv(target_true)
+            gt = self._target_true_inv[:3, :3] @ pose[:3, 3] + self._target_true_inv[:3, 3]
         vis = [np.nan] * 6
         if self._target_estimate is not None and out.platform_pose is not None:
-            t_inv = spatial.se3_inv(self._target_estimate)
+            t_inv = self._target_estimate_inv
             p_t = t_inv[:3, :3] @ out.platform_pose[:3, 3] + t_inv[:3, 3]
-            desired_r = target_pose_from_tag(self._target_estimate, self.desired_distance)[:3, :3]
-            tu = spatial.so3_log(desired_r.T @ out.platform_pose[:3, :3])
+            tu = spatial.so3_log(self._desired_rotation.T @ out.platform_pose[:3, :3])
             vis = [*p_t, *tu]
         wp = out.waypoint.position if out.waypoint is not None else np.full(3, np.nan)
         row = np.concatenate([

@@ -135,6 +135,7 @@ def compute_metrics(log: RunLog, sensors: DistanceSensorArray, surface: Surface,
         t_settled = float(t[min(last_out + 1, len(t) - 1)])
         settling = t_settled - float(t[i0])
     out["settling_time_s"] = settling
+    out["settling_band"] = settings.settling_band
     out["settling_band_mm"] = float(settings.settling_band * e1max[int(np.argmax(active))] * 1e3) \
         if active.any() else float("nan")
 

@@ -75,7 +75,7 @@ def comparison_rows(m: dict[str, Any]) -> list[tuple[str, str, str, str]]:
     p = PAPER
     return [
         ("settling time on the plane (s)", _fmt(m["settling_time_s"]), _fmt(p["settling_time_s"]),
-         f"band {m['settling_band_mm']:.1f} mm (5 % of the initial error)"),
+         f"band {m['settling_band_mm']:.1f} mm ({m['settling_band']:.0%} of the initial error)"),
         ("final distance error e_dist (mm)", _fmt(m["final_distance_error_mm"]),
          _fmt(p["final_distance_error_mm"]), "ours: truth, mean of beams − s*"),
         ("sensing floor of e_dist (mm)", _fmt(m["distance_floor_mm"]), "—",

@@ -54,9 +54,11 @@ class RobotErrors:
                                "chosen", minimum=0.0)
     anchor_std: float = _f(1e-3, "m", "std of the error on each anchor coordinate", "chosen",
                            minimum=0.0)
-    length_offset_std: float = _f(2e-3, "m",
+    length_offset_std: float = _f(0.0, "m",
                                   "std of the error on each cable's initial unstretched length "
-                                  "(winch homing)", "chosen", minimum=0.0)
+                                  "(winch homing). 0: the run starts after a tension-based "
+                                  "pretension, which absorbs it; 1 mm is ≈ 20 N of self-stress "
+                                  "at EA/L ≈ 20 kN/m", "chosen", minimum=0.0)
     stiffness_rel_std: float = _f(0.1, "1", "relative std of each cable's stiffness EA",
                                   "chosen", minimum=0.0, maximum=0.9)
 
@@ -68,7 +70,9 @@ class RobotConfig:
     preset: Literal["acrobot"] = _f("acrobot", "-", "built-in geometry (DESIGN.md §3: ACROBOT "
                                     "exit points, anchors on the paper's 0.18×0.18×0.15 m "
                                     "platform)", "derived")
-    mass: float = _f(2.5, "kg", "platform mass (not published: a plausible few kg)", "chosen",
+    mass: float = _f(5.0, "kg", "platform mass (not published: a few kg for an aluminium "
+                     "platform with three sensors, a tag and wiring; a suspended robot's tensions "
+                     "scale with it)", "chosen",
                      minimum=0.0, exclusive_minimum=True)
     center_of_mass: list[float] = _f([0.0, 0.0, -0.075], "m",
                                      "centre of mass in F_p (mid-height of the platform)",
@@ -78,7 +82,7 @@ class RobotConfig:
     tension_min: float = _f(0.0, "N", "lowest admissible cable tension", "paper", minimum=0.0)
     tension_max: float = _f(80.0, "N", "highest admissible cable tension", "paper",
                             minimum=0.0, exclusive_minimum=True)
-    tension_margin: float = _f(3.0, "N", "tensions must stay in [tension_min + margin, "
+    tension_margin: float = _f(2.0, "N", "tensions must stay in [tension_min + margin, "
                                "tension_max] (taut cables)", "chosen", minimum=0.0)
     errors: RobotErrors = field(default_factory=RobotErrors)
 
@@ -100,7 +104,7 @@ class SurfaceConfig:
     kind: Literal["fuselage", "plane"] = _f(
         "fuselage", "-", "`fuselage`: floor z = 0 meeting a convex cylindrical panel (axis "
         "along x_w) in a crease; `plane`: the floor alone", "chosen")
-    crease_y: float = _f(0.50, "m", "y_w of the floor–panel crease", "chosen")
+    crease_y: float = _f(0.55, "m", "y_w of the floor–panel crease", "chosen")
     radius: float = _f(0.9, "m", "panel radius (\"a small curvature\")", "chosen", minimum=0.0,
                        exclusive_minimum=True)
     crease_slope_deg: float = _f(25.0, "deg", "panel slope at the crease (\"steep change of "
@@ -138,7 +142,7 @@ class SensorsConfig:
 class TagConfig:
     """An AprilTag lying on the surface."""
 
-    xy: list[float] = _f([0.6, 0.25], "m", "position (x_w, y_w); z and orientation follow "
+    xy: list[float] = _f([0.6, 0.35], "m", "position (x_w, y_w); z and orientation follow "
                          "from the surface", "chosen")
     size: float = _f(0.08, "m", "printed tag size", "paper", minimum=0.0, exclusive_minimum=True)
     yaw_deg: float = _f(0.0, "deg", "rotation of the tag about its normal", "chosen")
@@ -148,8 +152,8 @@ class TagConfig:
 class TagsConfig:
     """Start and target tags (on the surface) and the platform's tag."""
 
-    start: TagConfig = field(default_factory=lambda: TagConfig(xy=[0.6, 0.25]))
-    target: TagConfig = field(default_factory=lambda: TagConfig(xy=[0.6, 0.65]))
+    start: TagConfig = field(default_factory=lambda: TagConfig(xy=[0.6, 0.35]))
+    target: TagConfig = field(default_factory=lambda: TagConfig(xy=[0.6, 0.72]))
     mp_size: float = _f(0.064, "m", "size of the tag on the platform", "paper", minimum=0.0,
                         exclusive_minimum=True)
     mp_position: list[float] = _f([0.0, 0.09, -0.075], "m", "nominal position of the platform "
@@ -182,7 +186,8 @@ class TaskConfig:
     settling_time: float = _f(3.4, "s", "designed settling time of the main task into the "
                               "settling band: λ1 = ln(1/band)/settling_time", "paper",
                               minimum=0.0, exclusive_minimum=True)
-    settling_band: float = _f(0.05, "1", "settling band, a fraction of the initial error", "chosen",
+    settling_band: float = _f(0.02, "1", "settling band, a fraction of the initial error (2 % "
+                              "of ≈ 55 mm ≈ 1.1 mm, five times the reading noise)", "chosen",
                               minimum=0.0, exclusive_minimum=True, maximum=0.5)
     gain_ratio: float = _f(1.0, "1", "r_λ = λ2/λ1 (eq. 23)", "chosen", minimum=0.0,
                            exclusive_minimum=True)
@@ -216,12 +221,10 @@ class TrajectoryConfig:
 class TensionTaskConfig:
     """Third-priority task regulating internal cable tensions from measured tensions."""
 
-    enabled: bool = _f(True, "-", "regulate the self-stress (ker Aᵀ) from measured tensions",
-                       "chosen")
+    enabled: bool = _f(True, "-", "regulate the self-stress (ker Aᵀ) towards the tension "
+                       "distribution of largest margin, from measured tensions", "chosen")
     gain: float = _f(2.0, "1/s", "λ3, decay rate of the internal-tension error", "chosen",
                      minimum=0.0, exclusive_minimum=True)
-    reference: float = _f(20.0, "N", "tension the internal-tension task pulls every cable "
-                          "towards (least squares)", "chosen", minimum=0.0)
     noise_std: float = _f(0.2, "N", "noise of the winch tension measurement", "chosen",
                           minimum=0.0)
 
@@ -244,7 +247,7 @@ class ControlConfig:
 class InitialConfig:
     """Where the platform starts: not parallel and not at s*, so the settling shows."""
 
-    position: list[float] = _f([0.6, 0.27, 0.25], "m", "platform origin (bottom-face centre) "
+    position: list[float] = _f([0.6, 0.37, 0.25], "m", "platform origin (bottom-face centre) "
                                "in F_w", "chosen")
     rpy_deg: list[float] = _f([4.0, -3.0, 8.0], "deg", "roll, pitch, yaw about x_w, y_w, z_w "
                               "from the level orientation ʷR_p = diag(1, −1, −1)", "chosen")

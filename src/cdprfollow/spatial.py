@@ -230,9 +230,19 @@ def rotation_about(axis: ArrayLike, angle: float) -> Array:
 def is_rotation(rotation: ArrayLike, tol: float = 1e-9) -> bool:
     """Whether ``rotation`` is orthonormal with determinant +1 (within ``tol``)."""
     r = np.asarray(rotation, dtype=float)
-    if r.shape != (3, 3) or not np.all(np.isfinite(r)):
+    if r.shape != (3, 3):
         return False
-    return bool(np.allclose(r.T @ r, np.eye(3), atol=tol) and abs(np.linalg.det(r) - 1.0) < tol)
+    gram = r.T @ r
+    gram[0, 0] -= 1.0
+    gram[1, 1] -= 1.0
+    gram[2, 2] -= 1.0
+    # NaN compares False, so a non-finite matrix is rejected too.
+    if not float(np.abs(gram).max()) <= tol:
+        return False
+    det = (r[0, 0] * (r[1, 1] * r[2, 2] - r[1, 2] * r[2, 1])
+           - r[0, 1] * (r[1, 0] * r[2, 2] - r[1, 2] * r[2, 0])
+           + r[0, 2] * (r[1, 0] * r[2, 1] - r[1, 1] * r[2, 0]))
+    return abs(det - 1.0) < tol
 
 
 def angle_between(a: ArrayLike, b: ArrayLike) -> float:

@@ -1,0 +1,1 @@
+"""Sensor models: distance sensors and the external camera."""

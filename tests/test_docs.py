@@ -1,0 +1,16 @@
+"""The scenario reference in docs/ is generated from the schema: it must not drift."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from cdprfollow.scenario import scenario_reference
+
+DOC = Path(__file__).resolve().parents[1] / "docs" / "scenario.md"
+
+
+def test_scenario_reference_is_up_to_date() -> None:
+    text = DOC.read_text(encoding="utf-8")
+    assert scenario_reference() in text, (
+        "docs/scenario.md is out of date: regenerate the table with "
+        "`cdpr-follow scenarios --doc`")
