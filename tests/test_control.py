@@ -355,13 +355,43 @@ def test_batch_equals_single(seed: int) -> None:
     assert np.all(out[5] == 0.0)
 
 
+def test_batch_fast_path_certifies_realistic_problems() -> None:
+    """The vectorised path serves the realistic case; what it cannot certify falls back."""
+    rng = np.random.default_rng(9)
+    (j1, e1, j2, e2), _ = stack_problems(rng, 200)
+    ones = np.ones(200)
+    _, certified = control._gpm_batch_orthogonal(j1, e1, j2, e2, ones, ones,
+                                                 control.DEFAULT_RTOL)
+    assert certified.mean() >= 0.95
+    # Ill-conditioned or rank-deficient J1 is never certified (its SVD would truncate).
+    bad = j1.copy()
+    bad[:, 2] = bad[:, 1] + 1e-9 * bad[:, 0]
+    _, certified = control._gpm_batch_orthogonal(bad, e1, j2, e2, ones, ones,
+                                                 control.DEFAULT_RTOL)
+    assert not certified.any()
+
+
+@pytest.mark.parametrize("n_bad", [3, 40])
+def test_batch_fallback_matches_single(n_bad: int) -> None:
+    """Uncertified problems, one by one (few) or as a stacked SVD (many), equal single calls."""
+    rng = np.random.default_rng(10)
+    (j1, e1, j2, e2), _ = stack_problems(rng, 50)
+    j1[:n_bad, 2] = j1[:n_bad, 1] * (1 + 1e-12)            # rank 2 under the threshold
+    out = control.gpm_velocity_batch(j1, e1, j2, e2, 0.7, 1.2)
+    for i in range(50):
+        single = control.gpm_velocity(j1[i], e1[i], j2[i], e2[i], 0.7, 1.2)
+        assert np.linalg.norm(out[i] - single) <= agreement_tol(j1[i], e1[i], j2[i], e2[i],
+                                                                0.7, 1.2)
+
+
 def test_batch_damping_and_validation() -> None:
     rng = np.random.default_rng(4)
     (j1, e1, j2, e2), _ = stack_problems(rng, 4)
     out = control.gpm_velocity_batch(j1, e1, j2, e2, 1.0, 1.0, damping=0.3)
     for i in range(4):
         single = control.gpm_velocity(j1[i], e1[i], j2[i], e2[i], 1.0, 1.0, damping=0.3)
-        np.testing.assert_allclose(out[i], single, atol=1e-10 * np.linalg.norm(single))
+        assert np.linalg.norm(out[i] - single) <= agreement_tol(j1[i], e1[i], j2[i], e2[i],
+                                                                1.0, 1.0)
     bad = e2.copy()
     bad[2, 1] = np.nan
     with pytest.raises(ModelError, match=r"e2\[2\]"):

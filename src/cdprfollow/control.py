@@ -5,7 +5,8 @@ rates) and task errors to a vector of m cable velocities l̇ (m/s):
 
 * :func:`gpm_velocity` — the paper's law, eq. (23)/(24), Mansard and Chaumette's choice of
   the secondary term (eq. 21); the hot path, built on two direct LAPACK calls;
-* :func:`gpm_velocity_batch` — the same for a stack of independent problems at once;
+* :func:`gpm_velocity_batch` — the same for a stack of independent problems at once,
+  vectorised over the batch (certified against the SVD law, SVD fallback);
 * :func:`classic_gpm_velocity` — the classic gradient projection baseline (Liégeois);
 * :func:`stack_of_tasks` — the recursive N-task priority law of which eq. (22) is the
   two-task case;
@@ -15,9 +16,9 @@ rates) and task errors to a vector of m cable velocities l̇ (m/s):
 Pseudo-inverses are truncated SVD pseudo-inverses (as in ViSP): singular values
 σ_i ≤ rtol·σ_max are treated as zero. This matters: J2 P1 is rank-deficient by construction
 (rank 3 of 6 for an 8-cable robot, whose ker(Aᵀ) has dimension 2), and numpy's default
-``pinv`` threshold (1e-15) keeps its round-off singular values and returns commands of
-10³–10¹⁴ (DESIGN.md §2). Nothing here forms normal equations (JᵀJ), which would square the
-condition number.
+``pinv`` threshold (max(k, n)·eps ≈ 1e-15, relative) keeps its round-off singular values
+and returns commands of 10³–10¹⁴ (DESIGN.md §2). Nothing here forms normal equations (JᵀJ),
+which would square the condition number.
 """
 
 from __future__ import annotations
@@ -180,10 +181,11 @@ def gpm_velocity(J1: ArrayLike, e1: ArrayLike, J2: ArrayLike, e2: ArrayLike, lam
     The output is not bounded by the law: saturate it (:func:`saturate`) before sending it.
 
     Args:
-        J1: Jacobian of the main task, shape (k1, m) (e.g. eq. 16, J1 = L1 A⁺; 1/s per m/s).
+        J1: Jacobian of the main task, shape (k1, m): ė1 = J1 l̇ (e.g. eq. 16, J1 = L1 A⁺;
+            error units per metre of cable).
         e1: main-task error, shape (k1,) (e.g. eq. 12, m).
-        J2: Jacobian of the secondary task, shape (k2, m) (e.g. eq. 19).
-        e2: secondary-task error, shape (k2,) (e.g. eq. 17).
+        J2: Jacobian of the secondary task, shape (k2, m): ė2 = J2 l̇ (e.g. eq. 19).
+        e2: secondary-task error, shape (k2,) (e.g. eq. 17, m and rad).
         lambda1: gain λ1 of the main task (1/s), > 0.
         gain_ratio: r_λ = λ2/λ1, > 0.
         rtol: relative singular-value threshold of both pseudo-inverses, in [0, 1).
@@ -210,11 +212,14 @@ def gpm_velocity(J1: ArrayLike, e1: ArrayLike, J2: ArrayLike, e2: ArrayLike, lam
     k2 = j2.shape[0]
     if j2.shape[1] != m or v1.shape[0] != k1 or v2.shape[0] != k2 or not k2:
         _gpm_shapes(f, j1, v1, j2, v2)
-    lam = float(lambda1)
-    ratio = float(gain_ratio)
+    try:
+        lam = float(lambda1)
+        ratio = float(gain_ratio)
+    except (TypeError, ValueError):
+        lam = ratio = math.nan
     if not (0.0 < lam < math.inf and 0.0 < ratio < math.inf):
-        _gain(f, "lambda1", lambda1)
-        _gain(f, "gain_ratio", gain_ratio)
+        lam = _gain(f, "lambda1", lambda1)
+        ratio = _gain(f, "gain_ratio", gain_ratio)
     if rtol != DEFAULT_RTOL:
         rtol = _rtol(f, rtol)
     if damping != 0.0:
@@ -291,7 +296,11 @@ def _gpm_shapes(f: str, j1: Array, v1: Array, j2: Array, v2: Array) -> None:
 
 
 def _batch_vector(f: str, name: str, value: ArrayLike, b: int) -> Array:
-    g = np.asarray(value, dtype=np.float64)
+    try:
+        g = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ModelError(f"{f}: {name} must be a real scalar or a ({b},) array of reals > 0, "
+                         f"got {value!r}") from None
     if g.ndim == 0:
         g = np.full(b, float(g))
     if g.shape != (b,):

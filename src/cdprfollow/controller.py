@@ -28,7 +28,7 @@ import numpy as np
 
 from cdprfollow import control, spatial
 from cdprfollow.cdpr import Cdpr
-from cdprfollow.errors import ModelError
+from cdprfollow.errors import ConvergenceError, ModelError
 from cdprfollow.tasks import DistanceTask, PoseTask, estimate_plane
 from cdprfollow.trajectory import StraightLineTrajectory, Waypoint, target_pose_from_tag
 
@@ -59,7 +59,10 @@ class ControllerConfig:
             start tag.
         tension_task: regulate the internal tensions from measured tensions (3rd priority).
         tension_gain: λ3 (1/s).
-        tension_update_period: how often (s) the target tension distribution is recomputed.
+        tension_update_period: how often (s) the tension task's cable model (forward
+            kinematics of the winch lengths) is refreshed.
+        tension_target_period: how often (s) the target tension distribution (an LP) is
+            recomputed.
         arrival_tolerance: distance (m) of the camera-estimated position to the goal below
             which the controller reports "arrived" once the path has ended.
     """
@@ -74,14 +77,15 @@ class ControllerConfig:
     rtol: float = control.DEFAULT_RTOL
     max_cable_velocity: float = 0.1
     max_cable_acceleration: float = 0.5
-    period: float = 0.02
+    period: float = 1.0 / 30.0
     v_max: float = 0.04
     a_max: float = 0.04
     waypoint_period: float = 0.1
     path_start_time: float = 8.0
     tension_task: bool = True
     tension_gain: float = 2.0
-    tension_update_period: float = 0.2
+    tension_update_period: float = 0.1
+    tension_target_period: float = 1.0
     arrival_tolerance: float = 0.01
 
     def __post_init__(self) -> None:
@@ -107,12 +111,15 @@ class Measurements:
         tags: latest camera estimates ʷT̂_tag of the tags in view, by name (``"mp"``,
             ``"start"``, ``"target"``); a tag not in view is absent.
         tensions: measured cable tensions (N), shape (m,), or None without tension sensing.
+        cable_lengths: winch encoder readings (unstretched cable lengths, m), shape (m,), or
+            None; used only by the tension task's cable model.
     """
 
     time: float
     distances: np.ndarray
     tags: Mapping[str, np.ndarray] = field(default_factory=dict)
     tensions: np.ndarray | None = None
+    cable_lengths: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -157,6 +164,9 @@ class SurfaceFollowingController:
         self._distances = np.full(self.sensor_positions.shape[0], np.nan)
         self._tension_target: np.ndarray | None = None
         self._tension_target_time = -np.inf
+        self._tension_model: tuple[np.ndarray, np.ndarray] | None = None
+        self._tension_model_time = -np.inf
+        self._fk_pose: np.ndarray | None = None
         self._hold_pose: np.ndarray | None = None
         self._goal_pose: np.ndarray | None = None
         self.trajectory: StraightLineTrajectory | None = None
@@ -226,8 +236,8 @@ class SurfaceFollowingController:
         waypoint, phase = self._waypoint(t)
         desired = spatial.make_pose(waypoint.rotation, waypoint.position)
 
-        lengths, u_p = self.robot.inverse_kinematics(pose)
-        a = np.hstack([u_p, np.cross(self.robot.anchors, u_p)])   # eq. (14)
+        _, u_p = self.robot.inverse_kinematics(pose)
+        a = self._forward_jacobian(u_p)
         # One SVD of Â gives both its truncated pseudo-inverse and ker(Âᵀ).
         uu, sv, vt = np.linalg.svd(a, full_matrices=True)
         rank = int(np.sum(sv > cfg.rtol * sv[0]))
@@ -238,8 +248,7 @@ class SurfaceFollowingController:
             normal, _ = estimate_plane(self.sensor_positions, distances)
             normals = np.tile(normal, (n, 1))
         j1 = self.distance_task.jacobian(a_pinv, distances, normals)
-        e2 = self.pose_task.error(pose, desired)
-        j2 = self.pose_task.jacobian(a_pinv, pose, desired)
+        e2, j2 = self.pose_task.evaluate(a_pinv, pose, desired)
         lambda2 = cfg.lambda1 * cfg.gain_ratio
         e2_eff = e2.copy()
         if cfg.feedforward and phase == "path":
@@ -249,53 +258,101 @@ class SurfaceFollowingController:
         if cfg.law == "gpm-classic":
             u = control.classic_gpm_velocity(j1, e1, j2, e2_eff, cfg.lambda1, lambda2,
                                              rtol=cfg.rtol)
-        elif cfg.tension_task and measurements.tensions is not None \
-                and np.all(np.isfinite(measurements.tensions)):
-            j3, e3 = self._tension_task(t, pose, a, lengths, uu[:, rank:],
-                                        np.asarray(measurements.tensions, dtype=float))
-            u = control.stack_of_tasks(
-                [j1, j2, j3], [-cfg.lambda1 * e1, -lambda2 * e2_eff, -cfg.tension_gain * e3],
-                rtol=cfg.rtol)
         else:
             u = control.gpm_velocity(j1, e1, j2, e2_eff, cfg.lambda1, cfg.gain_ratio,
                                      rtol=cfg.rtol)
+        tension = self._tension_task(t, pose, measurements) if cfg.tension_task else None
+        if tension is not None:
+            # Third level of the stack of tasks, q̇3 = q̇2 + (J3 P12)⁺ (ė3* − J3 q̇2). The null
+            # space of [J1; J2] = L Â⁺ is exactly ker(Âᵀ) = span(N̂) (L = [L1; L2] has full
+            # column rank), so P12 = N̂ N̂ᵀ and (J3 N̂ N̂ᵀ)⁺ = N̂ (J3 N̂)⁺: a 2×2 problem, equal to
+            # control.stack_of_tasks (tested).
+            j3, e3 = tension
+            n_hat = uu[:, rank:]
+            u = u + n_hat @ (control.truncated_pinv(j3 @ n_hat, cfg.rtol)
+                             @ (-cfg.tension_gain * e3 - j3 @ u))
         return self._finish(u, phase, e1, e2, waypoint, pose, e3)
 
-    def _tension_task(self, t: float, pose: np.ndarray, a: np.ndarray, lengths: np.ndarray,
-                      n_basis: np.ndarray,
-                      tensions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Third task: internal tensions towards the largest-margin distribution, in ker(Âᵀ).
+    def _tension_task(self, t: float, camera_pose: np.ndarray,
+                      measurements: Measurements) -> tuple[np.ndarray, np.ndarray] | None:
+        """Third task: internal tensions towards the largest-margin distribution.
 
         A suspended robot cannot raise all its tensions at once (their vertical components
-        carry the weight), but it can choose how its cables share the load. The target t* is
-        the distribution with the largest margin to the tension limits at the estimated pose
-        (:meth:`Cdpr.tension_feasibility`, a small LP recomputed every
-        ``tension_update_period``). With N an orthonormal basis of ker(Âᵀ) (self-stress
-        directions), e3 = Nᵀ (t − t*). Paying out cable at rate u with the platform at its new
-        equilibrium changes the tensions by ṫ = −K (I − Â (ÂᵀKÂ)⁻¹ ÂᵀK) u with
-        K = diag(EA/l) (quasi-static, geometric stiffness neglected), hence
-        J3 = −Nᵀ K (I − Â (ÂᵀKÂ)⁻¹ ÂᵀK). The task acts only in the null space of the two
-        others, which is ker(Âᵀ): it does not move the platform (to first order).
+        carry the weight), but it can choose how its cables share the load: the self-stress
+        directions are ker(Aᵀ). The camera's pose is too coarse for this (a few degrees of
+        error turn ker(Aᵀ) enough to let a cable go slack), so — as real CDPRs do with their
+        winch encoders — the task models the cables at the pose of the *forward kinematics* of
+        the measured winch lengths (nominal model, warm-started, refreshed every
+        ``tension_update_period``); without encoder lengths it falls back on the camera pose.
+
+        At that pose Â_k with orthonormal basis N of ker(Â_kᵀ), the target t* is the
+        distribution of largest margin to the tension limits (:meth:`Cdpr.tension_feasibility`,
+        a small LP, refreshed every ``tension_target_period``), and e3 = Nᵀ (t − t*). Paying out
+        cable at rate u with the platform at its new equilibrium changes the tensions by
+        ṫ = −K (I − Â (ÂᵀKÂ)⁻¹ ÂᵀK) u with K = diag(EA/l) (quasi-static, geometric stiffness
+        neglected), hence J3 = −Nᵀ K (I − Â (ÂᵀKÂ)⁻¹ ÂᵀK).
+
+        Returns:
+            (J3, e3), or None when the tensions are not measured.
         """
-        if self._tension_target is None or t - self._tension_target_time \
-                >= self.config.tension_update_period - 1e-9:
-            self._tension_target = self.robot.tension_feasibility(pose).tensions
-            self._tension_target_time = t
-        k = self.robot.stiffness / lengths
-        ka = k[:, None] * a
-        rigid = np.linalg.solve(a.T @ ka, ka.T)          # (ÂᵀKÂ)⁻¹ ÂᵀK, 6×m
-        compliance = np.eye(a.shape[0]) - a @ rigid
-        j3 = -(n_basis.T * k) @ compliance
-        e3 = n_basis.T @ (tensions - self._tension_target)
+        cfg = self.config
+        tensions = measurements.tensions
+        if tensions is None or not np.isfinite(tensions).all():
+            return None
+        if self._tension_model is None or t - self._tension_model_time \
+                >= cfg.tension_update_period - 1e-9:
+            pose = camera_pose
+            winch = measurements.cable_lengths
+            if winch is not None and np.isfinite(winch).all():
+                guess = self._fk_pose if self._fk_pose is not None else camera_pose
+                try:
+                    pose = self.robot.forward_kinematics(winch, guess, tol=1e-7)
+                    self._fk_pose = pose
+                except ConvergenceError:
+                    pose = camera_pose
+            lengths, u_p = self.robot.inverse_kinematics(pose)
+            a = self._forward_jacobian(u_p)
+            if self._tension_target is None or t - self._tension_target_time \
+                    >= cfg.tension_target_period - 1e-9:
+                self._tension_target = self.robot.tension_feasibility(pose).tensions
+                self._tension_target_time = t
+            uu, sv, _ = np.linalg.svd(a, full_matrices=True)
+            rank = int(np.sum(sv > cfg.rtol * sv[0]))
+            n_basis = uu[:, rank:]
+            k = self.robot.stiffness / lengths
+            ka = k[:, None] * a
+            rigid = np.linalg.solve(a.T @ ka, ka.T)          # (ÂᵀKÂ)⁻¹ ÂᵀK, 6×m
+            compliance = np.eye(a.shape[0]) - a @ rigid
+            self._tension_model = (n_basis, -(n_basis.T * k) @ compliance)
+            self._tension_model_time = t
+        n_basis, j3 = self._tension_model
+        e3 = n_basis.T @ (np.asarray(tensions, dtype=float) - self._tension_target)
         return j3, e3
+
+    def _forward_jacobian(self, u_p: np.ndarray) -> np.ndarray:
+        """A of eq. (14) from the cable directions in F_p: rows [u_iᵀ, (b_i × u_i)ᵀ]."""
+        b_p = self.robot.anchors
+        a = np.empty((u_p.shape[0], 6))
+        a[:, :3] = u_p
+        a[:, 3] = b_p[:, 1] * u_p[:, 2] - b_p[:, 2] * u_p[:, 1]
+        a[:, 4] = b_p[:, 2] * u_p[:, 0] - b_p[:, 0] * u_p[:, 2]
+        a[:, 5] = b_p[:, 0] * u_p[:, 1] - b_p[:, 1] * u_p[:, 0]
+        return a
 
     def _finish(self, u: np.ndarray, phase: Phase, e1: np.ndarray, e2: np.ndarray,
                 waypoint: Waypoint | None, pose: np.ndarray | None,
                 e3: np.ndarray | None = None) -> ControlOutput:
         cfg = self.config
-        if not np.all(np.isfinite(u)):
+        if not np.isfinite(u).all():
             u = np.zeros_like(u)
-        u, scale = control.saturate(u, cfg.max_cable_velocity)
-        u = control.rate_limit(u, self._previous, cfg.max_cable_acceleration, cfg.period)
+        # uniform scaling (direction kept), as control.saturate and control.rate_limit
+        peak = float(np.abs(u).max())
+        scale = min(1.0, cfg.max_cable_velocity / peak) if peak > 0.0 else 1.0
+        u = u * scale
+        step = u - self._previous
+        peak_step = float(np.abs(step).max())
+        limit = cfg.max_cable_acceleration * cfg.period
+        if peak_step > limit:
+            u = self._previous + step * (limit / peak_step)
         self._previous = u
         return ControlOutput(u, phase, e1, e2, waypoint, pose, scale, e3)

@@ -126,8 +126,9 @@ def side_view(log: RunLog, surface: Surface, sensor_positions: np.ndarray,
     w, h = platform_size
     corners = np.array([[0, -w / 2, 0], [0, w / 2, 0], [0, w / 2, -h], [0, -w / 2, -h],
                         [0, -w / 2, 0]])
+    sampled = np.nonzero(np.isfinite(data[:, idx["strue_1"]]))[0]
     for ti in np.arange(0.0, t[-1] + 1e-9, every):
-        k = int(np.argmin(np.abs(t - ti)))
+        k = int(sampled[np.argmin(np.abs(t[sampled] - ti))])
         q = [data[k, idx[f"true_q{c}"]] for c in "wxyz"]
         pose = spatial.make_pose(spatial.rotation_from_quaternion(q),
                                  [data[k, idx[f"true_{c}"]] for c in "xyz"])
@@ -175,19 +176,20 @@ def tensions(log: RunLog, limits: tuple[float, float, float], metrics: dict[str,
 
 def truth(log: RunLog, metrics: dict[str, Any], path_start: float, out: Path) -> Path:
     """True distance error (mean over beams) and tilt against the surface, over time."""
-    t = log["t"]
+    ok = np.isfinite(log["dist_err"])
+    t = log["t"][ok]
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 4.6), sharex=True)
-    a1.plot(t, log["dist_err"] * 1e3, color="tab:blue", lw=1.1)
+    a1.plot(t, log["dist_err"][ok] * 1e3, color="tab:blue", lw=1.1)
     floor = metrics.get("distance_floor_mm", np.nan)
     a1.axhspan(-floor - 1, floor + 1, color="tab:green", alpha=0.15,
                label="sensing floor ± 1 mm")
     a1.set_ylabel("true distance error (mm)")
-    lim = max(5.0, float(np.nanpercentile(np.abs(log["dist_err"] * 1e3), 99)))
+    lim = max(5.0, float(np.nanpercentile(np.abs(log["dist_err"][ok] * 1e3), 99)))
     a1.set_ylim(-lim, lim)
     a1.legend(fontsize=7)
     a1.grid(alpha=0.3)
     _events(a1, metrics, path_start)
-    a2.plot(t, np.degrees(log["tilt"]), color="tab:purple", lw=1.1)
+    a2.plot(t, np.degrees(log["tilt"][ok]), color="tab:purple", lw=1.1)
     a2.axhline(metrics.get("orientation_floor_deg", np.nan), color="tab:green", lw=0.8, ls="--",
                label="orientation floor")
     a2.set_ylabel("tilt vs surface (deg)")

@@ -7,7 +7,8 @@ One row per control tick. Columns (SI units; poses as position + unit quaternion
   the first frame);
 * ``s_i``: distance readings as the controller holds them (m); ``strue_i``: what each beam
   sees with no error (m); ``dist_err``: mean of ``strue_i`` minus s* (m); ``tilt``: angle
-  between z_p and the true surface normal under the platform (rad);
+  between z_p and the true surface normal under the platform (rad) — these three are
+  recorded on the ticks where the sensors sample (NaN on the others);
 * ``e1_i`` (m), ``e2_j`` (m, rad): task errors; ``wp_*``: current waypoint (m);
 * ``u_i``: commanded cable velocities (m/s); ``lcmd_i``: commanded lengths (integral of the
   command from the initial true lengths, m); ``l_i``: true geometric lengths (m);
@@ -27,6 +28,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from cdprfollow import spatial
 from cdprfollow.trajectory import target_pose_from_tag
@@ -40,14 +42,11 @@ PHASES = {"waiting": 0, "hold": 1, "path": 2, "arrived": 3}
 _POSE = ["x", "y", "z", "qw", "qx", "qy", "qz"]
 
 
-def _pose_row(pose: np.ndarray | None) -> list[float]:
-    if pose is None:
-        return [np.nan] * 7
-    return [*pose[:3, 3], *spatial.quaternion_from_rotation(pose[:3, :3])]
-
-
 class RunLog:
     """Per-tick record of a run, in memory and optionally on disk.
+
+    Recording a tick stores raw numbers only; the derived columns (quaternions, θu) are
+    computed in batches when rows are flushed or read, which keeps the per-tick cost low.
 
     Args:
         n_sensors: number of distance sensors.
@@ -58,7 +57,7 @@ class RunLog:
     """
 
     def __init__(self, n_sensors: int, n_cables: int, path: str | Path | None = None,
-                 desired_distance: float = 0.2, flush_every: int = 50) -> None:
+                 desired_distance: float = 0.2, flush_every: int = 60) -> None:
         self.n_sensors = n_sensors
         self.n_cables = n_cables
         self.desired_distance = desired_distance
@@ -76,7 +75,9 @@ class RunLog:
             + ["vis_x", "vis_y", "vis_z", "vis_tux", "vis_tuy", "vis_tuz"]
         )
         self.index = {name: i for i, name in enumerate(self.columns)}
-        self._rows: list[np.ndarray] = []
+        self._raw: list[np.ndarray] = []
+        self._blocks: list[np.ndarray] = []
+        self._derived = 0
         self._written = 0
         self._flush_every = flush_every
         self._file = None
@@ -86,6 +87,7 @@ class RunLog:
         self._desired_rotation = np.eye(3)
         self._target_true: np.ndarray | None = None
         self._target_true_inv = np.eye(4)
+        self._nan_pose = np.full(12, np.nan)
         if path is not None:
             self._file = open(path, "w", newline="", encoding="utf-8")  # noqa: SIM115
             self._writer = csv.writer(self._file)
@@ -94,13 +96,29 @@ class RunLog:
     # -- recording ----------------------------------------------------------------------------
 
     def record(self, t: float, world: World, meas: Measurements, out: ControlOutput,
-               commanded_lengths: np.ndarray) -> None:
-        """Append one tick."""
+               commanded_lengths: np.ndarray, true_distances: np.ndarray | None = None) -> None:
+        """Append one tick.
+
+        Args:
+            t: time (s).
+            world: the truth.
+            meas: what the controller received.
+            out: what it commanded.
+            commanded_lengths: integral of the command (m).
+            true_distances: what the beams saw with no error at this tick (m), when the
+                sensors sampled; the beam ground truth (``strue_*``, ``dist_err``, ``tilt``,
+                ``incompat``) is NaN on the other ticks.
+        """
         plant = world.plant
         pose = plant.pose
-        true_d = world.sensors.true_distances(pose, world.surface)
-        dist_err = float(np.mean(true_d) - self.desired_distance)
-        tilt = _tilt(pose, world.surface)
+        if true_distances is not None:
+            true_d = np.asarray(true_distances, dtype=float)
+            dist_err = float(np.mean(true_d) - self.desired_distance)
+            tilt = _tilt(pose, world.surface)
+            incompat = plant.incompatibility
+        else:
+            true_d = np.full(self.n_sensors, np.nan)
+            dist_err = tilt = incompat = float("nan")
         target_true = world.tag_poses.get("target")
         estimate = meas.tags.get("target")
         if estimate is not None and estimate is not self._target_estimate:
@@ -108,42 +126,69 @@ class RunLog:
             self._target_estimate = estimate
             self._target_estimate_inv = spatial.se3_inv(estimate)
             self._desired_rotation = target_pose_from_tag(estimate, self.desired_distance)[:3, :3]
-        gt = [np.nan] * 3
+        gt = np.full(3, np.nan)
         if target_true is not None:
             if target_true is not self._target_true:
                 self._target_true = target_true
                 self._target_true_inv = spatial.se3_inv(target_true)
             gt = self._target_true_inv[:3, :3] @ pose[:3, 3] + self._target_true_inv[:3, 3]
-        vis = [np.nan] * 6
-        if self._target_estimate is not None and out.platform_pose is not None:
-            t_inv = self._target_estimate_inv
-            p_t = t_inv[:3, :3] @ out.platform_pose[:3, 3] + t_inv[:3, 3]
-            tu = spatial.so3_log(self._desired_rotation.T @ out.platform_pose[:3, :3])
-            vis = [*p_t, *tu]
+        cam = self._nan_pose
+        vis_p = np.full(3, np.nan)
+        rel = np.full(9, np.nan)
+        est = out.platform_pose
+        if est is not None:
+            cam = np.concatenate([est[:3, :3].ravel(), est[:3, 3]])
+            if self._target_estimate is not None:
+                t_inv = self._target_estimate_inv
+                vis_p = t_inv[:3, :3] @ est[:3, 3] + t_inv[:3, 3]
+                rel = (self._desired_rotation.T @ est[:3, :3]).ravel()
         wp = out.waypoint.position if out.waypoint is not None else np.full(3, np.nan)
-        row = np.concatenate([
-            [t, PHASES[out.phase]], _pose_row(pose), _pose_row(out.platform_pose),
+        self._raw.append(np.concatenate([
+            [t, PHASES[out.phase]], pose[:3, :3].ravel(), pose[:3, 3], cam,
             meas.distances, true_d, [dist_err, tilt], out.e1, out.e2, wp,
             out.cable_velocity, commanded_lengths, plant.cable_lengths, plant.tensions,
-            [plant.incompatibility, out.saturation], gt, vis,
-        ])
-        self._rows.append(row)
-        if self._writer is not None and len(self._rows) - self._written >= self._flush_every:
+            [incompat, out.saturation], gt, vis_p, rel,
+        ]))
+        if self._writer is not None and len(self._raw) - self._written >= self._flush_every:
             self.flush()
+
+    def _derive(self) -> None:
+        """Turn the raw rows not yet derived into log rows (batched rotations)."""
+        if self._derived == len(self._raw):
+            return
+        raw = np.vstack(self._raw[self._derived:])
+        n, m = self.n_sensors, self.n_cables
+        i = 2
+        true_r, true_p = raw[:, i:i + 9], raw[:, i + 9:i + 12]
+        i += 12
+        cam_r, cam_p = raw[:, i:i + 9], raw[:, i + 9:i + 12]
+        i += 12
+        middle = raw[:, i:i + 3 * n + 2 + 6 + 3 + 4 * m + 2 + 3 + 3]
+        i += middle.shape[1]
+        rel = raw[:, i:i + 9]
+        vis_tu = _rotvec(rel)
+        block = np.hstack([raw[:, :2], true_p, _quaternions(true_r), cam_p, _quaternions(cam_r),
+                           middle, vis_tu])
+        self._blocks.append(block)
+        self._derived = len(self._raw)
 
     def flush(self) -> None:
         """Write the rows not yet on disk."""
+        self._derive()
         if self._writer is None:
             return
-        for row in self._rows[self._written:]:
+        data = np.vstack(self._blocks) if len(self._blocks) > 1 else self._blocks[0]
+        self._blocks = [data]
+        for row in data[self._written:]:
             self._writer.writerow([f"{v:.9g}" for v in row])
-        self._written = len(self._rows)
+        self._written = data.shape[0]
         assert self._file is not None
         self._file.flush()
 
     def close(self) -> None:
         """Flush and close the file."""
-        self.flush()
+        if self._raw:
+            self.flush()
         if self._file is not None:
             self._file.close()
             self._file = None
@@ -153,7 +198,12 @@ class RunLog:
 
     def array(self) -> np.ndarray:
         """All rows as a (ticks, columns) array."""
-        return np.vstack(self._rows) if self._rows else np.empty((0, len(self.columns)))
+        self._derive()
+        if not self._blocks:
+            return np.empty((0, len(self.columns)))
+        if len(self._blocks) > 1:
+            self._blocks = [np.vstack(self._blocks)]
+        return self._blocks[0]
 
     def __getitem__(self, name: str) -> np.ndarray:
         """One column (or a group: ``"s"`` gives s_1..s_n as (ticks, n))."""
@@ -167,7 +217,28 @@ class RunLog:
         return data[:, [self.index[c] for c in group]]
 
     def __len__(self) -> int:
-        return len(self._rows)
+        return len(self._raw)
+
+
+def _quaternions(flat_rotations: np.ndarray) -> np.ndarray:
+    """(k, 9) row-major rotations → (k, 4) unit quaternions (w, x, y, z), w ≥ 0; NaN rows kept."""
+    out = np.full((flat_rotations.shape[0], 4), np.nan)
+    ok = np.all(np.isfinite(flat_rotations), axis=1)
+    if ok.any():
+        q = Rotation.from_matrix(flat_rotations[ok].reshape(-1, 3, 3)).as_quat()  # x, y, z, w
+        q = q[:, [3, 0, 1, 2]]
+        q[q[:, 0] < 0] *= -1.0
+        out[ok] = q
+    return out
+
+
+def _rotvec(flat_rotations: np.ndarray) -> np.ndarray:
+    """(k, 9) row-major rotations → (k, 3) θu vectors (rad); NaN rows kept."""
+    out = np.full((flat_rotations.shape[0], 3), np.nan)
+    ok = np.all(np.isfinite(flat_rotations), axis=1)
+    if ok.any():
+        out[ok] = Rotation.from_matrix(flat_rotations[ok].reshape(-1, 3, 3)).as_rotvec()
+    return out
 
 
 def _tilt(pose: np.ndarray, surface: Any) -> float:

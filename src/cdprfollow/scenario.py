@@ -233,7 +233,8 @@ class TensionTaskConfig:
 class ControlConfig:
     """The control loop."""
 
-    period: float = _f(0.02, "s", "control period (50 Hz; not published)", "chosen",
+    period: float = _f(1.0 / 30.0, "s", "control period: the loop runs at the camera's frame "
+                       "rate, as visual-servoing loops do (not published)", "chosen",
                        minimum=0.0, exclusive_minimum=True)
     max_cable_velocity: float = _f(0.10, "m/s", "saturation of each cable velocity (uniform "
                                    "scaling)", "chosen", minimum=0.0, exclusive_minimum=True)

@@ -59,7 +59,7 @@ class World:
 class Rates:
     """Periods and latencies of the loop (s)."""
 
-    control_period: float = 0.02
+    control_period: float = 1.0 / 30.0
     sensor_period: float = 0.08
     sensor_latency: float = 0.0
     camera_period: float = 1.0 / 30.0
@@ -116,21 +116,30 @@ def simulate(world: World, controller: SurfaceFollowingController, duration: flo
     steps = int(round(duration / dt))
     plant = world.plant
     commanded_lengths = None
+    truth: list[np.ndarray] = []
+
+    def sample_distances() -> np.ndarray:
+        true = world.sensors.true_distances(plant.pose, world.surface)
+        truth.append(true)
+        return world.sensors.reading_from(true)
+
     try:
         for k in range(steps + 1):
             t = k * dt
-            distances.advance(t, lambda: world.sensors.measure(plant.pose, world.surface))
+            truth.clear()
+            distances.advance(t, sample_distances)
             camera.advance(t, lambda: world.camera.observe(world_tag_poses(world)))
             tensions = None
             if world.tension_noise_std is not None:
                 tensions = plant.tensions + world.rng.normal(0.0, world.tension_noise_std,
                                                              plant.tensions.shape)
             meas = Measurements(time=t, distances=distances.value, tags=camera.value,
-                                tensions=tensions)
+                                tensions=tensions, cable_lengths=plant.winch_lengths.copy())
             out = controller.update(meas)
             if commanded_lengths is None:
                 commanded_lengths = plant.cable_lengths.copy()
-            log.record(t, world, meas, out, commanded_lengths)
+            # ground truth of the beams is logged when the sensors sample (it costs a beam cast)
+            log.record(t, world, meas, out, commanded_lengths, truth[-1] if truth else None)
             if on_tick is not None:
                 on_tick(t, out)
             if k < steps:

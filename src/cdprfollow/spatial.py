@@ -14,6 +14,8 @@ Everything here is a pure function of arrays, in the spirit of ``spatialmath``'s
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -74,22 +76,26 @@ def so3_log(rotation: ArrayLike) -> Array:
         θu, a 3-vector (rad).
     """
     r = np.asarray(rotation, dtype=float)
-    cos_theta = np.clip((np.trace(r) - 1.0) * 0.5, -1.0, 1.0)
-    w = unskew(r)  # = sin(θ) u
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = r.tolist()
+    cos_theta = min(1.0, max(-1.0, (r00 + r11 + r22 - 1.0) * 0.5))
+    wx, wy, wz = 0.5 * (r21 - r12), 0.5 * (r02 - r20), 0.5 * (r10 - r01)  # = sin(θ) u
+    sin_theta = math.sqrt(wx * wx + wy * wy + wz * wz)
     # atan2 keeps full precision at both ends, where arccos loses half the digits.
-    theta = float(np.arctan2(np.linalg.norm(w), cos_theta))
+    theta = math.atan2(sin_theta, cos_theta)
     if theta < 1e-6:
-        return w * (1.0 + theta**2 / 6.0)
-    if np.pi - theta > 1e-3:
-        return w * (theta / np.sin(theta))
-    # Near π: R = I + 2 sin²(θ/2)... use the symmetric part R + Rᵀ = 2 cosθ I + 2(1 − cosθ) u uᵀ.
+        k = 1.0 + theta * theta / 6.0
+        return np.array([wx * k, wy * k, wz * k])
+    if math.pi - theta > 1e-3:
+        k = theta / sin_theta
+        return np.array([wx * k, wy * k, wz * k])
+    # Near π, use the symmetric part R + Rᵀ = 2 cosθ I + 2(1 − cosθ) u uᵀ.
     b = (r + r.T) * 0.5 - cos_theta * np.eye(3)
     b /= 1.0 - cos_theta
     i = int(np.argmax(np.diag(b)))
-    u = b[:, i] / np.sqrt(max(b[i, i], _SMALL))
+    u = b[:, i] / math.sqrt(max(b[i, i], _SMALL))
     u /= np.linalg.norm(u)
     # Choose the sign of u consistent with the (small) antisymmetric part.
-    if u @ w < 0.0:
+    if u[0] * wx + u[1] * wy + u[2] * wz < 0.0:
         u = -u
     return theta * u
 
@@ -112,15 +118,23 @@ def l_theta_u(theta_u_vec: ArrayLike) -> Array:
     Returns:
         3×3 matrix, identity at θ = 0.
     """
-    w = np.asarray(theta_u_vec, dtype=float)
-    theta2 = float(w @ w)
-    k = skew(w)
+    x, y, z = np.asarray(theta_u_vec, dtype=float).tolist()
+    theta2 = x * x + y * y + z * z
     if theta2 < 1e-8:
-        coef = 1.0 / 12.0 + theta2 / 720.0
+        c = 1.0 / 12.0 + theta2 / 720.0
     else:
-        theta = np.sqrt(theta2)
-        coef = (1.0 - np.sinc(theta / np.pi) / np.sinc(theta / (2.0 * np.pi)) ** 2) / theta2
-    return np.eye(3) + 0.5 * k + coef * (k @ k)
+        theta = math.sqrt(theta2)
+        half = 0.5 * theta
+        sinc = math.sin(theta) / theta
+        sinc_half = math.sin(half) / half
+        c = (1.0 - sinc / (sinc_half * sinc_half)) / theta2
+    # [w]²× = w wᵀ − θ² I
+    d = 1.0 - c * theta2
+    return np.array([
+        [d + c * x * x, -0.5 * z + c * x * y, 0.5 * y + c * x * z],
+        [0.5 * z + c * x * y, d + c * y * y, -0.5 * x + c * y * z],
+        [-0.5 * y + c * x * z, 0.5 * x + c * y * z, d + c * z * z],
+    ])
 
 
 def make_pose(rotation: ArrayLike | None = None, translation: ArrayLike | None = None) -> Array:

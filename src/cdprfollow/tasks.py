@@ -342,10 +342,10 @@ class DistanceTask:
 
 def _pose(func: str, name: str, value: ArrayLike) -> Array:
     t = np.asarray(value, dtype=float)
-    if t.shape != (4, 4) or not np.all(np.isfinite(t)):
+    if t.shape != (4, 4) or not np.isfinite(t).all():
         raise ModelError(f"{func}: {name} must be a finite 4×4 homogeneous pose, got shape "
                          f"{t.shape}")
-    if not np.allclose(t[3], (0.0, 0.0, 0.0, 1.0)):
+    if abs(t[3, 0]) + abs(t[3, 1]) + abs(t[3, 2]) + abs(t[3, 3] - 1.0) > 1e-8:
         raise ModelError(f"{func}: {name} must have last row (0, 0, 0, 1), got {t[3].tolist()}")
     if not spatial.is_rotation(t[:3, :3], tol=1e-6):
         raise ModelError(f"{func}: the rotation block of {name} is not a rotation matrix "
@@ -392,3 +392,19 @@ class PoseTask:
         """J2 = ᵖL2 A⁺ (6 × m), eq. (19): ė2 = J2 l̇."""
         a = _check_a_pinv("PoseTask.jacobian", a_pinv)
         return self.interaction_matrix(pose, desired_pose) @ a
+
+    def evaluate(self, a_pinv: ArrayLike, pose: ArrayLike,
+                 desired_pose: ArrayLike) -> tuple[Array, Array]:
+        """``(e2, J2)`` in one pass (one validation, one θu): what a control loop needs.
+
+        Equal to ``(error(pose, desired_pose), jacobian(a_pinv, pose, desired_pose))``.
+        """
+        a = _check_a_pinv("PoseTask.evaluate", a_pinv)
+        t = _pose("PoseTask.evaluate", "pose", pose)
+        td = _pose("PoseTask.evaluate", "desired_pose", desired_pose)
+        theta_u = spatial.so3_log(td[:3, :3].T @ t[:3, :3])
+        e2 = np.concatenate((t[:3, 3] - td[:3, 3], theta_u))
+        j2 = np.empty((6, a.shape[1]))
+        j2[:3] = t[:3, :3] @ a[:3]
+        j2[3:] = spatial.l_theta_u(theta_u) @ a[3:]
+        return e2, j2

@@ -34,18 +34,22 @@ class Plant(ABC):
         return self.robot.cable_vectors(self.pose)[0]
 
     @property
-    def incompatibility(self) -> float:
-        """Norm of the part of the last command outside the range of the true A (m/s)."""
-        return self._incompatibility
+    def winch_lengths(self) -> np.ndarray:
+        """What the winch encoders read (m), shape (m,): the unstretched lengths paid out."""
+        return self.cable_lengths
 
-    _incompatibility: float = 0.0
+    @property
+    def incompatibility(self) -> float:
+        """Norm of the part of the last command outside the range of the true A at the
+        current pose (m/s): what rigid cables could not have followed."""
+        if self._last_command is None:
+            return 0.0
+        q, _ = np.linalg.qr(self.robot.jacobian(self.pose))
+        u = self._last_command
+        return float(np.linalg.norm(u - q @ (q.T @ u)))
+
+    _last_command: np.ndarray | None = None
 
     @abstractmethod
     def step(self, cable_velocity: np.ndarray, dt: float) -> None:
         """Apply cable velocities (m/s, shape (m,)) for ``dt`` seconds."""
-
-    def _record_incompatibility(self, cable_velocity: np.ndarray) -> None:
-        a = self.robot.jacobian(self.pose)
-        q, _ = np.linalg.qr(a)
-        residual = cable_velocity - q @ (q.T @ cable_velocity)
-        self._incompatibility = float(np.linalg.norm(residual))

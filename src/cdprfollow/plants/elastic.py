@@ -43,12 +43,16 @@ class ElasticPlant(Plant):
         return self._tensions
 
     @property
+    def winch_lengths(self) -> np.ndarray:
+        return self._unstretched
+
+    @property
     def unstretched_lengths(self) -> np.ndarray:
         """True unstretched cable lengths L0 (m), shape (m,)."""
         return self._unstretched
 
     def step(self, cable_velocity: np.ndarray, dt: float) -> None:
         u = np.asarray(cable_velocity, dtype=float)
-        self._record_incompatibility(u)
+        self._last_command = u
         self._unstretched = self._unstretched + u * dt
         self._pose, self._tensions = self.robot.elastic_equilibrium(self._unstretched, self._pose)

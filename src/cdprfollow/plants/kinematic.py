@@ -37,5 +37,5 @@ class KinematicPlant(Plant):
         u = np.asarray(cable_velocity, dtype=float)
         a = self.robot.jacobian(self._pose)
         twist, *_ = np.linalg.lstsq(a, u, rcond=None)
-        self._incompatibility = float(np.linalg.norm(u - a @ twist))
+        self._last_command = u
         self._pose = spatial.integrate_twist(self._pose, twist, dt)

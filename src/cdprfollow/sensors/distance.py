@@ -402,8 +402,17 @@ class DistanceSensorArray:
             pose: true platform pose ``T_wp`` (4×4).
             surface: the true surface.
         """
+        return self.reading_from(self.true_distances(pose, surface))
+
+    def reading_from(self, true: ArrayLike) -> Array:
+        """The noisy reading (m) of given true distances — :meth:`measure` without the beam
+        model, for a caller that also needs the true distances (one beam cast for both).
+
+        Args:
+            true: distances the beams see with no error (m), shape (n,); NaN for no echo.
+        """
         spec = self._spec
-        true = self.true_distances(pose, surface)
+        true = np.asarray(true, dtype=float)
         noise = self._rng.normal(0.0, spec.noise_std, true.shape[0])
         reading = true + self._offsets + noise
         if spec.quantum > 0.0:
