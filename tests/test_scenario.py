@@ -14,8 +14,8 @@ def test_builtin_acrobot_loads_with_derived_gain() -> None:
     assert "acrobot" in builtin_names()
     s = load_scenario("acrobot")
     assert s.name == "acrobot"
-    # exp(−λ1 τ) = band: λ1 = ln(20)/3.4 for the paper's 3.4 s and a 5 % band
-    assert s.lambda1 == pytest.approx(0.8811, abs=1e-4)
+    # exp(−λ1 τ) = band: λ1 = ln(50)/3.4 for the paper's 3.4 s and a 2 % band
+    assert s.lambda1 == pytest.approx(1.1506, abs=1e-4)
     assert len(s.sensors.positions) == 3
 
 

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from typing import Literal, Mapping
 
 import numpy as np
+from scipy.linalg.lapack import dgesvd as _dgesvd
 
 from cdprfollow import control, spatial
 from cdprfollow.cdpr import Cdpr
@@ -84,8 +85,8 @@ class ControllerConfig:
     path_start_time: float = 8.0
     tension_task: bool = True
     tension_gain: float = 2.0
-    tension_update_period: float = 0.1
-    tension_target_period: float = 1.0
+    tension_update_period: float = 0.5
+    tension_target_period: float = 2.0
     arrival_tolerance: float = 0.01
 
     def __post_init__(self) -> None:
@@ -236,10 +237,13 @@ class SurfaceFollowingController:
         waypoint, phase = self._waypoint(t)
         desired = spatial.make_pose(waypoint.rotation, waypoint.position)
 
-        _, u_p = self.robot.inverse_kinematics(pose)
+        _, _, u_p = self.robot._cables(pose[:3, :3], pose[:3, 3])  # pose built here: no check
         a = self._forward_jacobian(u_p)
         # One SVD of Â gives both its truncated pseudo-inverse and ker(Âᵀ).
-        uu, sv, vt = np.linalg.svd(a, full_matrices=True)
+        uu, sv, vt, info = _dgesvd(a, full_matrices=1)
+        if info != 0:
+            raise ConvergenceError(f"the SVD of the forward Jacobian did not converge "
+                                   f"(LAPACK info={info})")
         rank = int(np.sum(sv > cfg.rtol * sv[0]))
         a_pinv = (vt[:rank].T / sv[:rank]) @ uu[:, :rank].T
         e1 = self.distance_task.error(distances)
@@ -248,7 +252,7 @@ class SurfaceFollowingController:
             normal, _ = estimate_plane(self.sensor_positions, distances)
             normals = np.tile(normal, (n, 1))
         j1 = self.distance_task.jacobian(a_pinv, distances, normals)
-        e2, j2 = self.pose_task.evaluate(a_pinv, pose, desired)
+        e2, j2 = self.pose_task.evaluate(a_pinv, pose, desired, check=False)
         lambda2 = cfg.lambda1 * cfg.gain_ratio
         e2_eff = e2.copy()
         if cfg.feedforward and phase == "path":
@@ -269,8 +273,8 @@ class SurfaceFollowingController:
             # control.stack_of_tasks (tested).
             j3, e3 = tension
             n_hat = uu[:, rank:]
-            u = u + n_hat @ (control.truncated_pinv(j3 @ n_hat, cfg.rtol)
-                             @ (-cfg.tension_gain * e3 - j3 @ u))
+            z = np.linalg.lstsq(j3 @ n_hat, -cfg.tension_gain * e3 - j3 @ u, rcond=cfg.rtol)[0]
+            u = u + n_hat @ z
         return self._finish(u, phase, e1, e2, waypoint, pose, e3)
 
     def _tension_task(self, t: float, camera_pose: np.ndarray,

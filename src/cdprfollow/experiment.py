@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from cdprfollow import figures, robots, spatial
 from cdprfollow.cdpr import Cdpr
@@ -212,10 +213,12 @@ def run_experiment(s: Scenario, out_dir: Path | None = None, *, force: bool = Fa
                  path=(out_dir / "log.csv") if out_dir is not None else None,
                  desired_distance=s.task.desired_distance)
     start = time.perf_counter()
-    try:
-        simulate(w, exp.controller, s.simulation.duration, exp.rates, log)
-    finally:
-        log.close()
+    # The loop works on tiny matrices: BLAS threads only add synchronisation overhead.
+    with threadpool_limits(limits=1, user_api="blas"):
+        try:
+            simulate(w, exp.controller, s.simulation.duration, exp.rates, log)
+        finally:
+            log.close()
     wall = time.perf_counter() - start
     metrics = compute_metrics(log, w.sensors, w.surface, exp.metric_settings)
     band_low = s.robot.tension_min + s.robot.tension_margin

@@ -6,14 +6,15 @@ One row per control tick. Columns (SI units; poses as position + unit quaternion
 * ``true_*``: true platform pose ʷT_p; ``cam_*``: the camera's estimate of it (NaN before
   the first frame);
 * ``s_i``: distance readings as the controller holds them (m); ``strue_i``: what each beam
-  sees with no error (m); ``dist_err``: mean of ``strue_i`` minus s* (m); ``tilt``: angle
-  between z_p and the true surface normal under the platform (rad) — these three are
-  recorded on the ticks where the sensors sample (NaN on the others);
+  sees with no error (m) and ``dist_err``: mean of ``strue_i`` minus s* (m) — recorded on
+  the ticks where the sensors sample (NaN on the others); ``tilt``: angle between z_p and
+  the true surface normal under the platform (rad);
 * ``e1_i`` (m), ``e2_j`` (m, rad): task errors; ``wp_*``: current waypoint (m);
 * ``u_i``: commanded cable velocities (m/s); ``lcmd_i``: commanded lengths (integral of the
   command from the initial true lengths, m); ``l_i``: true geometric lengths (m);
   ``tension_i``: true tensions (N); ``incompat``: norm of the command outside the range of
-  the true A (m/s); ``saturation``: uniform scale applied by the velocity saturation;
+  the true A (m/s, on the sensor ticks); ``saturation``: uniform scale applied by the
+  velocity saturation;
 * ``gt_*``: true platform position in the true target frame F_t (m) — the paper's C-Track
   ground truth (Fig. 8); ``vis_*``: the camera's platform position in the camera's target
   frame (m) and θu of the platform relative to the desired pose (rad) — the paper's Fig. 7.
@@ -31,7 +32,6 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from cdprfollow import spatial
-from cdprfollow.trajectory import target_pose_from_tag
 
 if TYPE_CHECKING:
     from cdprfollow.controller import ControlOutput, Measurements
@@ -40,6 +40,7 @@ if TYPE_CHECKING:
 PHASES = {"waiting": 0, "hold": 1, "path": 2, "arrived": 3}
 
 _POSE = ["x", "y", "z", "qw", "qx", "qy", "qz"]
+_FLIP_COLUMNS = np.array([1.0, -1.0, -1.0])
 
 
 class RunLog:
@@ -88,6 +89,9 @@ class RunLog:
         self._target_true: np.ndarray | None = None
         self._target_true_inv = np.eye(4)
         self._nan_pose = np.full(12, np.nan)
+        self._nan_cables = np.full(n_cables, np.nan)
+        self._surface: Any = None
+        self._robot: Any = None
         if path is not None:
             self._file = open(path, "w", newline="", encoding="utf-8")  # noqa: SIM115
             self._writer = csv.writer(self._file)
@@ -106,26 +110,28 @@ class RunLog:
             out: what it commanded.
             commanded_lengths: integral of the command (m).
             true_distances: what the beams saw with no error at this tick (m), when the
-                sensors sampled; the beam ground truth (``strue_*``, ``dist_err``, ``tilt``,
+                sensors sampled; the beam ground truth (``strue_*``, ``dist_err``,
                 ``incompat``) is NaN on the other ticks.
         """
         plant = world.plant
         pose = plant.pose
+        if self._surface is None:
+            self._surface, self._robot = world.surface, plant.robot
         if true_distances is not None:
             true_d = np.asarray(true_distances, dtype=float)
             dist_err = float(np.mean(true_d) - self.desired_distance)
-            tilt = _tilt(pose, world.surface)
             incompat = plant.incompatibility
         else:
             true_d = np.full(self.n_sensors, np.nan)
-            dist_err = tilt = incompat = float("nan")
+            dist_err = incompat = float("nan")
         target_true = world.tag_poses.get("target")
         estimate = meas.tags.get("target")
         if estimate is not None and estimate is not self._target_estimate:
             # cache what depends only on the (held) target estimate
             self._target_estimate = estimate
             self._target_estimate_inv = spatial.se3_inv(estimate)
-            self._desired_rotation = target_pose_from_tag(estimate, self.desired_distance)[:3, :3]
+            # ʷR_p* of target_pose_from_tag: z_p = −z_tag, x_p = x_tag
+            self._desired_rotation = estimate[:3, :3] * _FLIP_COLUMNS
         gt = np.full(3, np.nan)
         if target_true is not None:
             if target_true is not self._target_true:
@@ -145,8 +151,8 @@ class RunLog:
         wp = out.waypoint.position if out.waypoint is not None else np.full(3, np.nan)
         self._raw.append(np.concatenate([
             [t, PHASES[out.phase]], pose[:3, :3].ravel(), pose[:3, 3], cam,
-            meas.distances, true_d, [dist_err, tilt], out.e1, out.e2, wp,
-            out.cable_velocity, commanded_lengths, plant.cable_lengths, plant.tensions,
+            meas.distances, true_d, [dist_err, np.nan], out.e1, out.e2, wp,
+            out.cable_velocity, commanded_lengths, self._nan_cables, plant.tensions,
             [incompat, out.saturation], gt, vis_p, rel,
         ]))
         if self._writer is not None and len(self._raw) - self._written >= self._flush_every:
@@ -167,6 +173,12 @@ class RunLog:
         i += middle.shape[1]
         rel = raw[:, i:i + 9]
         vis_tu = _rotvec(rel)
+        # batched ground truth: tilt against the true surface, true cable lengths
+        rot = true_r.reshape(-1, 3, 3)
+        tilt_col = 2 * n + 1  # `middle` is s (n), strue (n), dist_err, tilt, ...
+        middle[:, tilt_col] = _tilts(rot, true_p, self._surface)
+        l_col = 3 * n + 2 + 6 + 3 + 2 * m
+        middle[:, l_col:l_col + m] = _lengths(rot, true_p, self._robot)
         block = np.hstack([raw[:, :2], true_p, _quaternions(true_r), cam_p, _quaternions(cam_r),
                            middle, vis_tu])
         self._blocks.append(block)
@@ -179,10 +191,10 @@ class RunLog:
             return
         data = np.vstack(self._blocks) if len(self._blocks) > 1 else self._blocks[0]
         self._blocks = [data]
-        for row in data[self._written:]:
-            self._writer.writerow([f"{v:.9g}" for v in row])
-        self._written = data.shape[0]
         assert self._file is not None
+        self._file.write("".join(",".join(map(repr, row)) + "\n"
+                                 for row in data[self._written:].tolist()))
+        self._written = data.shape[0]
         self._file.flush()
 
     def close(self) -> None:
@@ -239,6 +251,25 @@ def _rotvec(flat_rotations: np.ndarray) -> np.ndarray:
     if ok.any():
         out[ok] = Rotation.from_matrix(flat_rotations[ok].reshape(-1, 3, 3)).as_rotvec()
     return out
+
+
+def _tilts(rotations: np.ndarray, positions: np.ndarray, surface: Any) -> np.ndarray:
+    """Batched :func:`_tilt`: (k, 3, 3) rotations and (k, 3) positions → (k,) angles (rad)."""
+    z_p = rotations[:, :, 2]
+    d = surface.ray_cast(positions, z_p)
+    out = np.full(positions.shape[0], np.nan)
+    ok = np.isfinite(d)
+    if ok.any():
+        n = surface.normal(positions[ok] + d[ok, None] * z_p[ok])
+        cross = np.linalg.norm(np.cross(z_p[ok], -n), axis=1)
+        out[ok] = np.arctan2(cross, np.einsum("ij,ij->i", z_p[ok], -n))
+    return out
+
+
+def _lengths(rotations: np.ndarray, positions: np.ndarray, robot: Any) -> np.ndarray:
+    """True geometric cable lengths (k, m) of k poses (batched inverse kinematics)."""
+    anchors_w = np.einsum("kij,mj->kmi", rotations, robot.anchors) + positions[:, None, :]
+    return np.linalg.norm(anchors_w - robot.exit_points[None], axis=2)
 
 
 def _tilt(pose: np.ndarray, surface: Any) -> float:

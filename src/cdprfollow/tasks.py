@@ -393,15 +393,20 @@ class PoseTask:
         a = _check_a_pinv("PoseTask.jacobian", a_pinv)
         return self.interaction_matrix(pose, desired_pose) @ a
 
-    def evaluate(self, a_pinv: ArrayLike, pose: ArrayLike,
-                 desired_pose: ArrayLike) -> tuple[Array, Array]:
-        """``(e2, J2)`` in one pass (one validation, one θu): what a control loop needs.
+    def evaluate(self, a_pinv: ArrayLike, pose: ArrayLike, desired_pose: ArrayLike, *,
+                 check: bool = True) -> tuple[Array, Array]:
+        """``(e2, J2)`` in one pass (one θu): what a control loop needs.
 
         Equal to ``(error(pose, desired_pose), jacobian(a_pinv, pose, desired_pose))``.
+        ``check=False`` skips the input validation, for a caller that builds its poses and
+        A⁺ itself (the controller's hot path).
         """
-        a = _check_a_pinv("PoseTask.evaluate", a_pinv)
-        t = _pose("PoseTask.evaluate", "pose", pose)
-        td = _pose("PoseTask.evaluate", "desired_pose", desired_pose)
+        if check:
+            a = _check_a_pinv("PoseTask.evaluate", a_pinv)
+            t = _pose("PoseTask.evaluate", "pose", pose)
+            td = _pose("PoseTask.evaluate", "desired_pose", desired_pose)
+        else:
+            a, t, td = a_pinv, pose, desired_pose
         theta_u = spatial.so3_log(td[:3, :3].T @ t[:3, :3])
         e2 = np.concatenate((t[:3, 3] - td[:3, 3], theta_u))
         j2 = np.empty((6, a.shape[1]))

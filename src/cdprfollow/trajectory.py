@@ -136,10 +136,10 @@ class TrapezoidalProfile:
         """Distance covered at time ``t`` (m), clamped to ``[0, D]`` outside ``[0, duration]``."""
         t = float(t)
         a, ta, tc = self.a_max, self._t_acc, self._t_cruise
+        if t >= self.duration:  # first, so that s(duration) = D even when duration underflows
+            return self.distance
         if t <= 0.0:
             return 0.0
-        if t >= self.duration:
-            return self.distance
         if t < ta:
             return 0.5 * a * t * t
         if t <= ta + tc:

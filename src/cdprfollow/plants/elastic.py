@@ -24,11 +24,18 @@ class ElasticPlant(Plant):
         initial_tensions: tensions (N) at ``initial_pose``; the unstretched lengths follow.
         length_offsets: errors (m) added to the initial unstretched lengths (winch homing);
             the initial equilibrium then moves away from ``initial_pose``.
+        tol: relative force tolerance of the equilibrium (fraction of the weight): 1e-4 of
+            50 N is 5 mN, which against the cables' stiffness (≈ 20 kN/m each) is a fraction
+            of a micrometre — far below anything the sensors resolve — and lets a warm-started
+            tick converge in one Newton step.
     """
 
+    tol: float = 1e-4
+
     def __init__(self, robot: Cdpr, initial_pose: np.ndarray, initial_tensions: np.ndarray,
-                 length_offsets: np.ndarray | None = None) -> None:
+                 length_offsets: np.ndarray | None = None, tol: float = 1e-4) -> None:
         self.robot = robot
+        self.tol = tol
         self._unstretched = robot.unstretched_for(initial_pose, initial_tensions)
         if length_offsets is not None:
             self._unstretched = self._unstretched + np.asarray(length_offsets, dtype=float)
@@ -55,4 +62,5 @@ class ElasticPlant(Plant):
         u = np.asarray(cable_velocity, dtype=float)
         self._last_command = u
         self._unstretched = self._unstretched + u * dt
-        self._pose, self._tensions = self.robot.elastic_equilibrium(self._unstretched, self._pose)
+        self._pose, self._tensions = self.robot.elastic_equilibrium(self._unstretched, self._pose,
+                                                                    tol=self.tol)
