@@ -79,7 +79,9 @@ def test_converges_from_twenty_degrees_of_yaw() -> None:
     t = r.log["t"]
     first = np.nonzero(np.isfinite(tu[:, 2]))[0][0]
     assert abs(np.degrees(tu[first, 2])) > 15.0
-    assert np.degrees(np.linalg.norm(tu[-1])) < 0.5
+    # yaw is the pose task's (roll and pitch belong to the distance task, which keeps the
+    # platform parallel to the floor while the desired orientation is the tilted target's)
+    assert abs(np.degrees(tu[-1, 2])) < 0.5
     # monotone-ish decay: after 2 time constants it is below 20 % of the start
     k = np.searchsorted(t, t[first] + 2.0 / s.lambda1)
     assert abs(tu[k, 2]) < 0.2 * abs(tu[first, 2])
