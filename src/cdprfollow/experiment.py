@@ -106,6 +106,21 @@ def controller_config(s: Scenario) -> ControllerConfig:
         tension_task=s.control.tension.enabled, tension_gain=s.control.tension.gain)
 
 
+def build_plant(s: Scenario, true_robot: Cdpr, surface: Surface,
+                rng: np.random.Generator) -> Plant:
+    """The simulated robot of ``plant.model``, at the scenario's initial pose.
+
+    The elastic plants start from the tension distribution of largest margin at the initial
+    pose (a pretensioned robot), plus the drawn winch-homing errors.
+    """
+    t0 = initial_pose(s)
+    if s.plant.model == "kinematic":
+        return KinematicPlant(true_robot, t0)
+    tensions0 = true_robot.tension_feasibility(t0).tensions
+    offsets = rng.normal(0.0, s.robot.errors.length_offset_std, true_robot.n_cables)
+    return ElasticPlant(true_robot, t0, tensions0, length_offsets=offsets)
+
+
 @dataclass
 class Experiment:
     """Everything a run needs, built from one scenario."""
@@ -125,14 +140,7 @@ def build_experiment(s: Scenario) -> Experiment:
     true_robot = nominal.with_errors(rng["robot"], err.exit_point_std, err.anchor_std,
                                      err.stiffness_rel_std)
     surface = build_surface(s)
-    t0 = initial_pose(s)
-    plant: Plant
-    if s.plant.model == "kinematic":
-        plant = KinematicPlant(true_robot, t0)
-    else:
-        tensions0 = true_robot.tension_feasibility(t0).tensions
-        offsets = rng["lengths"].normal(0.0, err.length_offset_std, true_robot.n_cables)
-        plant = ElasticPlant(true_robot, t0, tensions0, length_offsets=offsets)
+    plant = build_plant(s, true_robot, surface, rng["lengths"])
     sc = s.sensors
     spec = DistanceSensorSpec(kind=sc.kind, cone_half_angle=math.radians(sc.cone_half_angle_deg),
                               noise_std=sc.noise_std, quantum=sc.quantum,
@@ -153,7 +161,7 @@ def build_experiment(s: Scenario) -> Experiment:
     world = World(plant=plant, surface=surface, sensors=sensors, camera=camera, tag_poses=tags,
                   mp_tag_mounting=mounting,
                   tension_noise_std=(s.control.tension.noise_std
-                                     if s.plant.model == "elastic" else None),
+                                     if s.plant.model != "kinematic" else None),
                   rng=rng["tension_noise"])
     controller = SurfaceFollowingController(nominal, positions, mounting, controller_config(s))
     rates = Rates(control_period=s.control.period, sensor_period=sc.period,
