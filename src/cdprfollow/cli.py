@@ -8,6 +8,7 @@ scenarios (``--doc`` prints the reference of every scenario field).
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -38,7 +39,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
           f"accuracy ratio {m['accuracy_ratio']:.1f} (paper > 15)")
     print(f"  reconvergence        {m['reconvergence_time_s']:.2f} s after the crease, "
           f"max transient {m['max_transient_mm']:.1f} mm")
-    print(f"  tensions             {m['tension_min_n']:.1f} … {m['tension_max_n']:.1f} N")
+    if math.isfinite(m["tension_min_n"]):
+        print(f"  tensions             {m['tension_min_n']:.1f} … {m['tension_max_n']:.1f} N")
+    else:
+        print("  tensions             not modelled by this plant")
     failed = [c for c in outcome_checks(m, scenario.task.settling_time) if not c.passed]
     if failed:
         print("  checks failed: " + ", ".join(c.name for c in failed))

@@ -164,7 +164,13 @@ def tensions(log: RunLog, limits: tuple[float, float, float], metrics: dict[str,
             ax.plot(t, tens[:, i], lw=1.0, label=f"cable {i + 1}")
     tmin, margin, tmax = limits
     ax.axhspan(tmin, tmin + margin, color="tab:red", alpha=0.15)
-    ax.axhline(tmax, color="tab:red", lw=0.8)
+    top = float(np.nanmax(tens)) if np.isfinite(tens).any() else tmax
+    if top * 1.4 < tmax:  # zoom on the tensions; say where the upper limit is
+        ax.set_ylim(tmin - 0.5, top * 1.4)
+        ax.text(0.01, 0.97, f"t_max = {tmax:g} N (off the chart)", transform=ax.transAxes,
+                fontsize=7, va="top", color="tab:red")
+    else:
+        ax.axhline(tmax, color="tab:red", lw=0.8)
     _events(ax, metrics, path_start)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("tension (N)")
