@@ -27,13 +27,16 @@ from typing import Literal, Mapping
 import numpy as np
 from scipy.linalg.lapack import dgesvd as _dgesvd
 
-from cdprfollow import control, spatial
+from cdprfollow import baselines, control, spatial
 from cdprfollow.cdpr import Cdpr
 from cdprfollow.errors import ConvergenceError, ModelError
 from cdprfollow.tasks import DistanceTask, PoseTask, estimate_plane
 from cdprfollow.trajectory import StraightLineTrajectory, Waypoint, target_pose_from_tag
 
 Phase = Literal["waiting", "hold", "path", "arrived"]
+
+LAWS = ("gpm", "gpm-classic", "pbvs", "ivw", "gpm-full")
+"""The fusion laws :class:`ControllerConfig` accepts (``ControllerConfig.law``)."""
 
 
 @dataclass(frozen=True)
@@ -44,7 +47,11 @@ class ControllerConfig:
         desired_distance: s* (m), eq. (12).
         lambda1: λ1 (1/s), gain of the main task, eq. (23).
         gain_ratio: r_λ = λ2/λ1, eq. (23).
-        law: ``"gpm"`` (eq. 24) or ``"gpm-classic"`` (gradient projection baseline).
+        law: ``"gpm"`` (eq. 24), ``"gpm-classic"`` (gradient projection baseline),
+            ``"pbvs"`` (the camera alone), ``"ivw"`` (feature-level inverse-variance
+            weighting, eq. 10–11) or ``"gpm-full"`` (eq. 24 with the full distance
+            interaction matrix of the running beam model, whatever ``interaction`` says);
+            the baselines are in :mod:`cdprfollow.baselines`.
         interaction: ``"constant"`` (eq. 4) or ``"full"`` (normals estimated online).
         beam: sensor beam model the full interaction matrix differentiates: ``"ray"``
             (laser) or ``"normal"`` (ultrasonic cone, nearest echo).
@@ -71,7 +78,7 @@ class ControllerConfig:
     desired_distance: float = 0.2
     lambda1: float = float(np.log(50.0) / 3.4)
     gain_ratio: float = 1.0
-    law: Literal["gpm", "gpm-classic"] = "gpm"
+    law: Literal["gpm", "gpm-classic", "pbvs", "ivw", "gpm-full"] = "gpm"
     interaction: Literal["constant", "full"] = "constant"
     beam: Literal["ray", "normal"] = "normal"
     feedforward: bool = True
@@ -97,9 +104,9 @@ class ControllerConfig:
             if not (np.isfinite(value) and value > 0):
                 raise ModelError(f"ControllerConfig.{name}: expected a finite value > 0, "
                                  f"got {value!r}")
-        if self.law not in ("gpm", "gpm-classic"):
-            raise ModelError(f"ControllerConfig.law: expected 'gpm' or 'gpm-classic', "
-                             f"got {self.law!r}")
+        if self.law not in LAWS:
+            raise ModelError(f"ControllerConfig.law: expected one of "
+                             f"{', '.join(repr(x) for x in LAWS)}, got {self.law!r}")
 
 
 @dataclass(frozen=True)
@@ -155,6 +162,12 @@ class SurfaceFollowingController:
         self.distance_task = DistanceTask(self.sensor_positions, self.config.desired_distance,
                                           model=self.config.interaction, beam=self.config.beam)
         self.pose_task = PoseTask()
+        self._l1_constant = DistanceTask(self.sensor_positions, self.config.desired_distance,
+                                         model="constant").interaction_matrix()
+        # ivw: constant weights from the nominal layout and the documented sensor variances
+        self._ivw_weights = baselines.ivw_weights(
+            baselines.distance_feature_variances(self.sensor_positions),
+            baselines.camera_feature_variances())
         self._tag_mounting_inv = spatial.se3_inv(np.asarray(mp_tag_mounting, dtype=float))
         self.reset()
 
@@ -247,11 +260,20 @@ class SurfaceFollowingController:
         rank = int(np.sum(sv > cfg.rtol * sv[0]))
         a_pinv = (vt[:rank].T / sv[:rank]) @ uu[:, :rank].T
         e1 = self.distance_task.error(distances)
-        normals = None
-        if cfg.interaction == "full":
-            normal, _ = estimate_plane(self.sensor_positions, distances)
-            normals = np.tile(normal, (n, 1))
-        j1 = self.distance_task.jacobian(a_pinv, distances, normals)
+        j1 = None
+        if cfg.law == "gpm-full":
+            try:
+                j1 = baselines.full_distance_interaction(self.sensor_positions, distances,
+                                                         cfg.beam) @ a_pinv
+            except ModelError:
+                # distances no plane can produce (a crease in the cone): constant eq. (4)
+                j1 = self._l1_constant @ a_pinv
+        if j1 is None:
+            normals = None
+            if cfg.interaction == "full":
+                normal, _ = estimate_plane(self.sensor_positions, distances)
+                normals = np.tile(normal, (n, 1))
+            j1 = self.distance_task.jacobian(a_pinv, distances, normals)
         e2, j2 = self.pose_task.evaluate(a_pinv, pose, desired, check=False)
         lambda2 = cfg.lambda1 * cfg.gain_ratio
         e2_eff = e2.copy()
@@ -262,6 +284,12 @@ class SurfaceFollowingController:
         if cfg.law == "gpm-classic":
             u = control.classic_gpm_velocity(j1, e1, j2, e2_eff, cfg.lambda1, lambda2,
                                              rtol=cfg.rtol)
+        elif cfg.law == "pbvs":
+            u = baselines.pbvs_velocity(j2, e2_eff, lambda2, rtol=cfg.rtol)
+        elif cfg.law == "ivw":
+            w_d, w_v = self._ivw_weights
+            u = baselines.ivw_velocity(a_pinv, e1, e2_eff, pose[:3, :3], self.sensor_positions,
+                                       cfg.lambda1, lambda2, w_d, w_v, rtol=cfg.rtol)
         else:
             u = control.gpm_velocity(j1, e1, j2, e2_eff, cfg.lambda1, cfg.gain_ratio,
                                      rtol=cfg.rtol)

@@ -114,6 +114,11 @@ FIGURES = [
 ]
 
 
+def _md_cell(text: str) -> str:
+    """Escape the pipes of a Markdown table cell."""
+    return text.replace("|", "\\|")
+
+
 def write_report(out_dir: Path, scenario_name: str, metrics: dict[str, Any],
                  designed_settling: float, notes: list[str] | None = None) -> tuple[Path, Path]:
     """Write ``report.md`` and ``report.html`` into ``out_dir``; return their paths."""
@@ -125,9 +130,11 @@ def write_report(out_dir: Path, scenario_name: str, metrics: dict[str, Any],
           f"(real-time factor {metrics.get('real_time_factor', float('nan')):.0f}×).", "",
           "## This run next to the paper", "",
           "| quantity | this run | paper | note |", "|---|---|---|---|"]
-    md += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows]
+    md += [f"| {_md_cell(a)} | {_md_cell(b)} | {_md_cell(c)} | {_md_cell(d)} |"
+           for a, b, c, d in rows]
     md += ["", "## Outcome checks", "", "| check | rule | result |", "|---|---|---|"]
-    md += [f"| {c.name} | {c.rule} | {'pass' if c.passed else '**FAIL**'} |" for c in checks]
+    md += [f"| {c.name} | {_md_cell(c.rule)} | {'pass' if c.passed else '**FAIL**'} |"
+           for c in checks]
     if notes:
         md += ["", "## Notes", ""] + [f"- {n}" for n in notes]
     md += ["", "## Figures", ""]

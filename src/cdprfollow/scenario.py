@@ -194,8 +194,11 @@ class TaskConfig:
     interaction: Literal["constant", "full"] = _f(
         "constant", "-", "distance interaction matrix: the paper's constant eq. (4), or the full "
         "sign-corrected form with normals estimated online", "paper")
-    law: Literal["gpm", "gpm-classic"] = _f("gpm", "-", "fusion law: eq. (24), or the classic "
-                                            "gradient projection baseline", "paper")
+    law: Literal["gpm", "gpm-classic", "pbvs", "ivw", "gpm-full"] = _f(
+        "gpm", "-", "fusion law: `gpm` eq. (24); baselines (cdprfollow.baselines): "
+        "`gpm-classic` classic gradient projection, `pbvs` the camera alone, `ivw` feature-level "
+        "inverse-variance weighting of z, roll, pitch (eq. 10–11), `gpm-full` eq. (24) with the "
+        "full distance interaction matrix of the running beam model", "paper")
     feedforward: bool = _f(True, "-", "add the waypoint velocity ṡ_v* to task 2 (removes the "
                            "v/λ2 lag)", "chosen")
     rtol: float = _f(1e-6, "1", "relative singular-value threshold of the pseudo-inverses "
