@@ -19,15 +19,16 @@ EXIT_USAGE = 2
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from cdprfollow.experiment import run_experiment
+    from cdprfollow.experiment import prepare_out_dir, run_experiment
     from cdprfollow.report import outcome_checks
     from cdprfollow.scenario import load_scenario
 
     scenario = load_scenario(args.scenario, args.set or (), seed=args.seed)
     out = Path(args.out)
+    prepare_out_dir(out, args.force)  # before anything runs
     print(f"running {scenario.name} (seed {scenario.simulation.seed}, "
           f"{scenario.simulation.duration:g} s simulated) ...", flush=True)
-    result = run_experiment(scenario, out, force=args.force, make_figures=not args.no_figures)
+    result = run_experiment(scenario, out, force=True, make_figures=not args.no_figures)
     m = result.metrics
     print(f"done in {m['wall_time_s']:.2f} s ({m['real_time_factor']:.0f}× real time)")
     print(f"  settling time        {m['settling_time_s']:.2f} s   (paper 3.4 s)")

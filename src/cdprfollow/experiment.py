@@ -110,14 +110,21 @@ def build_plant(s: Scenario, true_robot: Cdpr, surface: Surface,
                 rng: np.random.Generator) -> Plant:
     """The simulated robot of ``plant.model``, at the scenario's initial pose.
 
-    The elastic plants start from the tension distribution of largest margin at the initial
-    pose (a pretensioned robot), plus the drawn winch-homing errors.
+    The elastic plants (``elastic``, ``mujoco``) start from the tension distribution of largest
+    margin at the initial pose (a pretensioned robot), plus the drawn winch-homing errors; the
+    MuJoCo plant starts at rest at the quasi-static equilibrium of those lengths.
     """
     t0 = initial_pose(s)
     if s.plant.model == "kinematic":
         return KinematicPlant(true_robot, t0)
     tensions0 = true_robot.tension_feasibility(t0).tensions
     offsets = rng.normal(0.0, s.robot.errors.length_offset_std, true_robot.n_cables)
+    if s.plant.model == "mujoco":
+        from cdprfollow.plants.mujoco import MujocoPlant  # optional dependency: import lazily
+
+        return MujocoPlant(true_robot, t0, tensions0, length_offsets=offsets,
+                           physics_dt=s.plant.physics_period, damping_time=s.plant.damping_time,
+                           tension_limit=s.plant.tension_limit, surface=surface)
     return ElasticPlant(true_robot, t0, tensions0, length_offsets=offsets)
 
 

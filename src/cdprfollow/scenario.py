@@ -91,10 +91,24 @@ class RobotConfig:
 class PlantConfig:
     """The simulated robot."""
 
-    model: Literal["elastic", "kinematic"] = _f(
+    model: Literal["elastic", "kinematic", "mujoco"] = _f(
         "elastic", "-", "`elastic`: quasi-static, unstretched lengths integrate the command and "
         "the pose is the elastic equilibrium under gravity; `kinematic`: the platform moves by "
-        "exactly A⁺ l̇ with the true A at the true pose", "chosen")
+        "exactly A⁺ l̇ with the true A at the true pose; `mujoco`: dynamics on the MuJoCo "
+        "physics engine (platform mass and box inertia, elastic cables that only pull, swing; "
+        "needs the `mujoco` extra)", "chosen")
+    physics_period: float = _f(1e-3, "s", "`mujoco`: longest physics step; the step used is "
+                               "the largest that divides the control period (1/30 s → 34 steps "
+                               "of 0.98 ms, ≥ 1 kHz)", "chosen", minimum=0.0,
+                               exclusive_minimum=True, maximum=0.01)
+    damping_time: float = _f(1e-3, "s", "`mujoco`: τ of the cables' Kelvin–Voigt damping, "
+                             "t = (EA/L0)·max(0, l − L0 + τ l̇) (≈ 4 % damping ratio on the "
+                             "slowest platform mode, 12 Hz, ≈ 10 % on the fastest, 33 Hz)",
+                             "chosen", minimum=0.0)
+    tension_limit: float = _f(400.0, "N", "`mujoco`: largest pull of a winch (its torque "
+                              "limit); well above robot.tension_max so that the admissible "
+                              "range is checked on the log, not enforced by a clip", "chosen",
+                              minimum=0.0, exclusive_minimum=True)
 
 
 @dataclass

@@ -323,7 +323,7 @@ class MujocoPlant(Plant):
         pose[:3, :3] = d.xmat[self._body].reshape(3, 3)
         pose[:3, 3] = d.xpos[self._body]
         self._pose = pose
-        self._tensions = -np.array(d.actuator_force, dtype=float)
+        self._tensions = -np.array(d.actuator_force, dtype=float) + 0.0  # no −0.0
 
     @property
     def pose(self) -> np.ndarray:
