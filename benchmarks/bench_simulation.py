@@ -1,7 +1,12 @@
-"""Real-time factor of the paper's experiment (target: ≥ 50× faster than real time)."""
+"""Real-time factor of the paper's experiment (target: ≥ 50× faster than real time).
+
+Reported as the runner's ratio: the reference is the simulated time itself, so
+``ratio = simulated time / wall time`` is the real-time factor.
+"""
 
 from __future__ import annotations
 
+import statistics
 import time
 
 from cdprfollow.experiment import run_experiment
@@ -10,21 +15,27 @@ from cdprfollow.scenario import load_scenario
 TARGET_REAL_TIME_FACTOR = 50.0
 
 
-def _run(overrides: list[str]) -> float:
+def _wall(overrides: list[str]) -> tuple[float, float]:
     s = load_scenario("acrobot", overrides)
     start = time.perf_counter()
     run_experiment(s)
-    return s.simulation.duration / (time.perf_counter() - start)
+    return time.perf_counter() - start, s.simulation.duration
 
 
 def run() -> list[dict]:
-    """One row per plant: the real-time factor (simulated s per wall s), best of 3 runs."""
+    """One row per plant: median over 5 runs of the wall time of the default experiment."""
     rows = []
     for plant in ("elastic", "kinematic"):
-        rtf = max(_run([f"plant.model={plant}"]) for _ in range(3))
+        walls = []
+        for _ in range(5):
+            wall, sim = _wall([f"plant.model={plant}"])
+            walls.append(wall)
+        wall = statistics.median(walls)
+        rtf = sim / wall
         rows.append({
-            "name": f"acrobot run, {plant} plant (real-time factor)",
-            "value": rtf, "unit": "× real time", "target": f"≥ {TARGET_REAL_TIME_FACTOR:g}",
-            "passed": rtf >= TARGET_REAL_TIME_FACTOR,
+            "name": f"acrobot run, {plant} plant (ratio = real-time factor)",
+            "median_us": wall * 1e6, "ref_median_us": sim * 1e6, "ratio": rtf,
+            "target": f"≥ {TARGET_REAL_TIME_FACTOR:g}× real time",
+            "pass": rtf >= TARGET_REAL_TIME_FACTOR,
         })
     return rows

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from typing import Literal, Mapping
 
 import numpy as np
+from scipy.linalg.lapack import dgelss as _dgelss
 from scipy.linalg.lapack import dgesvd as _dgesvd
 
 from cdprfollow import baselines, control, spatial
@@ -301,7 +302,12 @@ class SurfaceFollowingController:
             # control.stack_of_tasks (tested).
             j3, e3 = tension
             n_hat = uu[:, rank:]
-            z = np.linalg.lstsq(j3 @ n_hat, -cfg.tension_gain * e3 - j3 @ u, rcond=cfg.rtol)[0]
+            # min-norm least squares by truncated SVD (LAPACK dgelss, relative threshold rtol)
+            j3n = j3 @ n_hat
+            rhs = -cfg.tension_gain * e3 - j3 @ u
+            _, sol, _, _, _, info = _dgelss(j3n, np.concatenate((rhs, np.zeros(max(
+                0, j3n.shape[1] - rhs.shape[0])))), cond=cfg.rtol)
+            z = sol[:j3n.shape[1]] if info == 0 else np.zeros(j3n.shape[1])
             u = u + n_hat @ z
         return self._finish(u, phase, e1, e2, waypoint, pose, e3)
 
