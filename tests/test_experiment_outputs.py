@@ -1,0 +1,114 @@
+"""The run's outputs: the loop's rates, the incremental log, the floors, the CLI."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cdprfollow import spatial
+from cdprfollow.cli import main
+from cdprfollow.experiment import LEVEL, build_experiment, run_experiment
+from cdprfollow.log import read_csv_log
+from cdprfollow.metrics import sensing_floor
+from cdprfollow.scenario import load_scenario
+from cdprfollow.sensors.distance import DistanceSensorArray, DistanceSensorSpec
+from cdprfollow.simulation import _SampledInput
+from cdprfollow.surfaces import Plane
+
+SHORT = ["simulation.duration=10.0", "trajectory.start_time=6.0"]
+
+
+def test_sampled_input_rate_and_latency() -> None:
+    calls: list[float] = []
+    src = _SampledInput(period=0.08, latency=0.05, initial=None)
+    seen = []
+    for k in range(31):
+        t = k * 0.02
+        src.advance(t, lambda t=t: calls.append(t) or t)
+        seen.append(src.value)
+    # one sample per 80 ms, each delivered 50 ms after it was taken
+    assert len(calls) == 8
+    assert seen[2] is None and seen[3] == 0.0   # 0.06 s ≥ 0 + 0.05 s
+    assert seen[6] == 0.0 and seen[7] == pytest.approx(0.08)
+
+
+def test_sensing_floor_on_a_plane_is_the_mean_offset() -> None:
+    """On a plane with laser beams, holding s_i + o_i = s* puts the platform at s* − mean(o)
+    with a tilt set by the offsets' plane: the floor formula, analytically."""
+    offsets = np.array([0.002, -0.001, 0.0025])
+    pos = np.array([[0.0, -0.07, 0.0], [0.0606, 0.035, 0.0], [-0.0606, 0.035, 0.0]])
+    sensors = DistanceSensorArray(pos, DistanceSensorSpec(kind="laser"),
+                                  rng=np.random.default_rng(0), calibration_offsets=offsets)
+    plane = Plane(point=(0, 0, 0), normal=(0, 0, 1))
+    pose = spatial.make_pose(LEVEL, [0.6, 0.5, 0.21])
+    dist, tilt, _ = sensing_floor(sensors, plane, pose, 0.2)
+    assert dist == pytest.approx(abs(offsets.mean()), abs=1e-6)
+    # tilt of the plane through the points (x_i, y_i, −o_i)
+    pts = np.column_stack([pos[:, :2], -offsets])
+    n = np.cross(pts[1] - pts[0], pts[2] - pts[0])
+    assert tilt == pytest.approx(spatial.angle_between(n, [0, 0, 1]), abs=1e-6)
+
+
+def test_run_writes_log_metrics_figures_report(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    assert main(["run", "acrobot", "--out", str(out), "--set", SHORT[0], "--set", SHORT[1]]) == 0
+    for name in ("log.csv", "metrics.json", "scenario.json", "report.md", "report.html",
+                 "fig6_distance_error.png", "fig7a_vision_position.png",
+                 "fig7b_vision_rotation.png", "fig8_ground_truth.png", "side_view.png",
+                 "tensions.png", "truth.png"):
+        assert (out / name).stat().st_size > 0, name
+    metrics = json.loads((out / "metrics.json").read_text())
+    for key in ("settling_time_s", "final_distance_error_mm", "final_orientation_error_deg",
+                "final_position_error_mm", "vision_position_error_mm", "accuracy_ratio",
+                "max_transient_mm", "reconvergence_time_s", "steady_rms_mm", "tension_min_n",
+                "tension_max_n", "completed", "orientation_floor_deg", "distance_floor_mm"):
+        assert key in metrics, key
+    assert metrics["distance_floor_mm"] >= 0 and metrics["orientation_floor_deg"] >= 0
+    log = read_csv_log(out / "log.csv")
+    assert len(log["t"]) == int(round(10.0 * 30)) + 1
+    assert np.all(np.diff(log["t"]) > 0)
+    html = (out / "report.html").read_text()
+    assert "data:image/png;base64," in html and "this run" in html
+    # a second run into the same directory is refused, then allowed with --force
+    assert main(["run", "acrobot", "--out", str(out), "--set", SHORT[0]]) == 2
+    assert main(["run", "acrobot", "--out", str(out), "--no-figures", "--force",
+                 "--set", SHORT[0], "--set", SHORT[1]]) == 0
+
+
+def test_log_is_written_incrementally(tmp_path: Path) -> None:
+    """An interrupted run keeps what it had: rows reach the disk while the run goes on."""
+    from cdprfollow.log import RunLog
+    from cdprfollow.simulation import simulate
+
+    exp = build_experiment(load_scenario("acrobot", SHORT))
+    path = tmp_path / "log.csv"
+    log = RunLog(3, 8, path=path, flush_every=30)
+    sizes = []
+    simulate(exp.world, exp.controller, 3.0, exp.rates, log,
+             on_tick=lambda t, out: sizes.append(path.stat().st_size))
+    assert sizes[10] == sizes[0]            # header only at first
+    assert sizes[-1] > sizes[40] > sizes[0]  # rows appended during the run
+    log.close()
+
+
+def test_cli_errors_are_one_line_and_exit_2(capsys) -> None:
+    assert main(["run", "acrobot", "--out", "/tmp/x", "--set", "task.gain_ratio=-1"]) == 2
+    err = capsys.readouterr().err
+    assert err.strip().count("\n") == 0
+    assert "task.gain_ratio: expected a value > 0, got -1" in err
+    assert main([]) == 2
+
+
+def test_scenarios_lists_the_builtins(capsys) -> None:
+    assert main(["scenarios"]) == 0
+    assert "acrobot" in capsys.readouterr().out
+
+
+def test_same_seed_same_run() -> None:
+    a = run_experiment(load_scenario("acrobot", SHORT)).metrics
+    b = run_experiment(load_scenario("acrobot", SHORT)).metrics
+    for key in ("final_distance_error_mm", "vision_position_error_mm", "tension_min_n"):
+        assert a[key] == b[key]
