@@ -68,7 +68,8 @@ def test_run_writes_log_metrics_figures_report(tmp_path: Path) -> None:
         assert key in metrics, key
     assert metrics["distance_floor_mm"] >= 0 and metrics["orientation_floor_deg"] >= 0
     log = read_csv_log(out / "log.csv")
-    assert len(log["t"]) == int(round(10.0 * 30)) + 1
+    period = load_scenario("acrobot").control.period
+    assert len(log["t"]) == int(round(10.0 / period)) + 1
     assert np.all(np.diff(log["t"]) > 0)
     html = (out / "report.html").read_text()
     assert "data:image/png;base64," in html and "this run" in html
@@ -85,12 +86,12 @@ def test_log_is_written_incrementally(tmp_path: Path) -> None:
 
     exp = build_experiment(load_scenario("acrobot", SHORT))
     path = tmp_path / "log.csv"
-    log = RunLog(3, 8, path=path, flush_every=30)
+    log = RunLog(3, 8, path=path, flush_every=10)
     sizes = []
     simulate(exp.world, exp.controller, 3.0, exp.rates, log,
              on_tick=lambda t, out: sizes.append(path.stat().st_size))
-    assert sizes[10] == sizes[0]            # header only at first
-    assert sizes[-1] > sizes[40] > sizes[0]  # rows appended during the run
+    assert sizes[0] == sizes[5]                # header only at first
+    assert sizes[5] < sizes[12] < sizes[25]    # rows appended while the run goes on
     log.close()
 
 

@@ -86,7 +86,7 @@ class ControllerConfig:
     rtol: float = control.DEFAULT_RTOL
     max_cable_velocity: float = 0.1
     max_cable_acceleration: float = 0.5
-    period: float = 1.0 / 30.0
+    period: float = 0.1
     v_max: float = 0.04
     a_max: float = 0.04
     waypoint_period: float = 0.1

@@ -59,11 +59,14 @@ class World:
 class Rates:
     """Periods and latencies of the loop (s)."""
 
-    control_period: float = 1.0 / 30.0
+    control_period: float = 0.1
     sensor_period: float = 0.08
     sensor_latency: float = 0.0
     camera_period: float = 1.0 / 30.0
     camera_latency: float = 0.0
+
+
+_SKIPPED = object()
 
 
 class _SampledInput:
@@ -77,11 +80,23 @@ class _SampledInput:
         self._pending: deque[tuple[float, Any]] = deque()
 
     def advance(self, t: float, sample: Callable[[], Any], eps: float = 1e-9) -> None:
+        """Take the samples due by ``t`` and deliver those whose latency has elapsed.
+
+        Samples are taken at the first tick at or after their time (the world is only known
+        at ticks). A sample that would be delivered and overwritten within this same call is
+        never seen, so it is not computed.
+        """
+        due = []
         while self._next <= t + eps:
-            self._pending.append((self._next + self.latency, sample()))
+            due.append(self._next + self.latency)
             self._next += self.period
+        for i, delivery in enumerate(due):
+            superseded = i + 1 < len(due) and due[i + 1] <= t + eps
+            self._pending.append((delivery, _SKIPPED if superseded else sample()))
         while self._pending and self._pending[0][0] <= t + eps:
-            self.value = self._pending.popleft()[1]
+            value = self._pending.popleft()[1]
+            if value is not _SKIPPED:
+                self.value = value
 
 
 def world_tag_poses(world: World) -> dict[str, np.ndarray]:
