@@ -1,0 +1,116 @@
+"""The rendered camera: real AprilTag bitmaps, a real detector, the calibration chain."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+cv2 = pytest.importorskip("cv2")
+
+from cdprfollow.errors import ModelError  # noqa: E402
+from cdprfollow.sensors.camera import CameraSpec, TagSpec, look_at  # noqa: E402
+from cdprfollow.sensors.rendered import RenderedCamera, RenderSpec, tag_bitmap  # noqa: E402
+from cdprfollow.spatial import make_pose, rotation_about, se3_inv, so3_log  # noqa: E402
+
+CAMERA = look_at([0.0, -1.2, 0.6], [0.0, 0.0, 0.0])
+REFERENCE = make_pose(translation=[-0.25, -0.1, 0.0])  # on the floor, facing up
+
+
+def perfect_spec() -> CameraSpec:
+    spec = CameraSpec(pose=CAMERA)
+    return spec.scaled(bias=0.0, noise=0.0)
+
+
+def tag_facing_camera(position, tilt_deg: float = 0.0) -> np.ndarray:
+    """A tag at ``position``, its normal tilted by ``tilt_deg`` about x (towards the camera,
+    which sees the floor 63° off its normal from this pose)."""
+    return make_pose(rotation_about([1, 0, 0], math.radians(tilt_deg)), position)
+
+
+def camera(spec: CameraSpec, render: RenderSpec | None = None, seed: int = 0) -> RenderedCamera:
+    return RenderedCamera(spec, [TagSpec("target", 0.08), TagSpec("mp", 0.064, on_platform=True)],
+                          np.random.default_rng(seed), REFERENCE, render=render)
+
+
+def test_bitmap_has_the_white_border() -> None:
+    img = tag_bitmap(2)
+    assert img.shape == (80, 80)
+    assert np.all(img[:8] == 255) and np.all(img[:, :8] == 255)  # white border cells
+    assert np.all(img[8:16, 8:72] == 0)                           # black border cells
+
+
+def test_known_pose_is_recovered_without_errors() -> None:
+    """No calibration error, no noise: in the camera frame the only error is the detector's
+    corner bias (≲ 0.15 px on a ≈ 30 px tag: ≲ 1 % of depth; the tilt, fixed by the
+    foreshortening of the square, moves by ≈ 0.15 px / (30 px · sin 18°) ≈ 1°–2°)."""
+    cam = camera(perfect_spec(), RenderSpec(noise_std=0.0, reference_position_std=0.0,
+                                            reference_rotation_std=0.0, true_distortion=0.0))
+    target = tag_facing_camera([0.05, 0.05, 0.0], tilt_deg=45.0)
+    true_c = se3_inv(CAMERA) @ target
+    corners = cam.detect(cam.render({"target": target}))["target"]
+    est_c = cam._pose_in_camera("target", corners)
+    depth = true_c[2, 3]
+    assert abs(est_c[2, 3] - depth) < 0.01 * depth
+    assert np.linalg.norm(est_c[:2, 3] - true_c[:2, 3]) < 1e-3
+    assert np.degrees(np.linalg.norm(so3_log(true_c[:3, :3].T @ est_c[:3, :3]))) < 3.0
+    # in F_w the reference tag's own estimate (seen 60° off its normal) adds its error
+    est = cam.observe({"target": target})["target"]
+    assert np.linalg.norm(est[:3, 3] - target[:3, 3]) < 0.02
+
+
+def test_pixel_noise_spread_is_bounded() -> None:
+    """With sensor noise, the frame-to-frame spread of the position follows the pixel noise:
+    σ_Z ≈ Z² σ_px / (f S); with σ ≈ 2 gray levels the corners move ≲ 0.1 px → ≲ 5 mm."""
+    cam = camera(perfect_spec(), RenderSpec(noise_std=2.0, true_distortion=0.0,
+                                            reference_position_std=0.0,
+                                            reference_rotation_std=0.0))
+    target = tag_facing_camera([0.05, 0.05, 0.0], tilt_deg=45.0)
+    pos = np.array([cam.observe({"target": target})["target"][:3, 3] for _ in range(20)])
+    spread = pos.std(axis=0)
+    assert np.all(spread < 5e-3), spread
+
+
+def test_calibration_errors_bias_the_pose() -> None:
+    """A focal error of 2 % moves the estimated depth by about 2 % (pinhole geometry)."""
+    spec = CameraSpec(pose=CAMERA, focal_std=0.02).only("focal_std")
+    base = camera(perfect_spec(), RenderSpec(noise_std=0.0, true_distortion=0.0,
+                                             reference_position_std=0.0,
+                                             reference_rotation_std=0.0))
+    cam = camera(spec, RenderSpec(noise_std=0.0, true_distortion=0.0,
+                                  reference_position_std=0.0, reference_rotation_std=0.0), seed=3)
+    f_err = cam.k_est[0, 0] / cam.k_true[0, 0] - 1.0
+    target = tag_facing_camera([0.05, 0.05, 0.0], tilt_deg=45.0)
+    # in the camera frame (the reference chain would hide part of it)
+    c0 = base._pose_in_camera("target", base.detect(base.render({"target": target}))["target"])
+    c1 = cam._pose_in_camera("target", cam.detect(cam.render({"target": target}))["target"])
+    assert c1[2, 3] / c0[2, 3] - 1.0 == pytest.approx(f_err, abs=0.003)
+
+
+def test_tags_out_of_view_or_edge_on_are_absent() -> None:
+    cam = camera(perfect_spec())
+    behind = tag_facing_camera([0.0, -2.0, 0.0])
+    edge_on = make_pose(rotation_about([1, 0, 0], math.radians(-26.0)), [0.05, 0.05, 0.0])
+    away = make_pose(rotation_about([1, 0, 0], math.radians(180.0)), [0.05, 0.05, 0.0])
+    out = cam.observe({"target": behind, "mp": edge_on})
+    assert "target" not in out and "mp" not in out
+    assert "target" not in cam.observe({"target": away})
+
+
+def test_reference_tag_must_be_seen_first() -> None:
+    hidden = make_pose(translation=[0.0, -3.0, 0.0])
+    cam = RenderedCamera(perfect_spec(), [TagSpec("target", 0.08)], np.random.default_rng(0),
+                         hidden)
+    with pytest.raises(ModelError, match="reference tag is not detected"):
+        cam.observe({"target": tag_facing_camera([0.0, 0.0, 0.0])})
+
+
+def test_output_matches_the_statistical_camera_type() -> None:
+    cam = camera(CameraSpec(pose=CAMERA))
+    out = cam.observe({"target": tag_facing_camera([0.05, 0.05, 0.0], 45.0)})
+    assert isinstance(out, dict)
+    for pose in out.values():
+        assert pose.shape == (4, 4) and np.allclose(pose[3], [0, 0, 0, 1])
+    img = cam.draw_detections()
+    assert img.shape == (480, 640, 3)
