@@ -114,3 +114,30 @@ def test_output_matches_the_statistical_camera_type() -> None:
         assert pose.shape == (4, 4) and np.allclose(pose[3], [0, 0, 0, 1])
     img = cam.draw_detections()
     assert img.shape == (480, 640, 3)
+
+
+def test_closed_loop_with_the_rendered_camera() -> None:
+    """The experiment runs on rendered frames and reaches the sensing floor (the true-error
+    checks of the statistical camera; the accuracy ratio is reported, not gated)."""
+    from cdprfollow.experiment import run_experiment
+    from cdprfollow.scenario import load_scenario
+
+    m = run_experiment(load_scenario("acrobot", ["camera.model=rendered"])).metrics
+    assert m["completed"]
+    assert abs(m["final_distance_error_mm"]) <= 3.0
+    assert abs(abs(m["final_distance_error_mm"]) - m["distance_floor_mm"]) <= 1.0
+    assert abs(m["final_orientation_error_deg"] - m["orientation_floor_deg"]) <= 0.5
+    lo, hi = m["tension_band_n"]
+    assert lo - 0.5 <= m["tension_min_n"] and m["tension_max_n"] <= hi
+
+
+def test_camera_accuracy_command(tmp_path) -> None:
+    from cdprfollow.cli import main
+
+    out = tmp_path / "acc"
+    assert main(["camera-accuracy", "--out", str(out), "--distances", "1.0,1.4",
+                 "--angles", "0,45", "--seeds", "2", "--frames", "2"]) == 0
+    lines = (out / "camera_accuracy.csv").read_text().splitlines()
+    assert len(lines) == 1 + 2 * 2 * 2  # header, 2 models × 2 distances × 2 angles
+    assert (out / "camera_accuracy.png").stat().st_size > 0
+    assert main(["camera-accuracy", "--out", str(out), "--models", "magic"]) == 2

@@ -128,6 +128,12 @@ def ivw_weights(var_distance: ArrayLike, var_camera: ArrayLike) -> tuple[Array, 
         raise ModelError(f"ivw_weights: variances must be positive with equal shapes, got "
                          f"{vd.tolist()} and {vv.tolist()}")
     w_d = vv / (vd + vv)
+    # Variances within an ulp of each other round to w_d = 0.5: keep the weight on the more
+    # precise side of 0.5, as eq. (10) does exactly.
+    tie = (w_d == 0.5) & (vd != vv)
+    if tie.any():
+        w_d = np.where(tie, np.where(vd < vv, np.nextafter(0.5, 1.0), np.nextafter(0.5, 0.0)),
+                       w_d)
     return w_d, 1.0 - w_d
 
 

@@ -2,7 +2,10 @@
 
 ``cdpr-follow run [SCENARIO] --out DIR`` runs the paper's experiment (or any scenario) and
 writes its log, metrics, figures and report; ``cdpr-follow scenarios`` lists the built-in
-scenarios (``--doc`` prints the reference of every scenario field).
+scenarios (``--doc`` prints the reference of every scenario field);
+``cdpr-follow compare`` runs several fusion laws on the same seeds
+(:mod:`cdprfollow.compare`); ``cdpr-follow sweep`` runs a Monte Carlo grid, locally or on a
+Dask cluster, resumable (:mod:`cdprfollow.sweep`).
 """
 
 from __future__ import annotations
@@ -26,6 +29,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario, args.set or (), seed=args.seed)
     out = Path(args.out)
     prepare_out_dir(out, args.force)  # before anything runs
+    video = None
+    if getattr(args, "video", None) is not None:
+        from cdprfollow.video import check_path, select_gl
+
+        video = check_path(out / args.video)  # an absolute FILE stays as given
+        print(f"video: rendering with MUJOCO_GL={select_gl()}")  # before mujoco is imported
     print(f"running {scenario.name} (seed {scenario.simulation.seed}, "
           f"{scenario.simulation.duration:g} s simulated) ...", flush=True)
     result = run_experiment(scenario, out, force=True, make_figures=not args.no_figures)
@@ -44,6 +53,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"  tensions             {m['tension_min_n']:.1f} … {m['tension_max_n']:.1f} N")
     else:
         print("  tensions             not modelled by this plant")
+    if "swing_max_mm" in m:
+        print(f"  swing                {m['swing_max_mm']:.3f} mm max, {m['swing_rms_mm']:.3f} mm "
+              f"RMS on the path (physics at {m['physics_rate_hz']:.0f} Hz)")
     failed = [c for c in outcome_checks(m, scenario.task.settling_time) if not c.passed]
     if failed:
         print("  checks failed: " + ", ".join(c.name for c in failed))
@@ -53,6 +65,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"report: {out / 'report.html'}  (also {out / 'report.md'})")
     else:
         print(f"metrics: {out / 'metrics.json'}")
+    if video is not None:
+        from cdprfollow.video import render_run
+
+        print(f"video: {render_run(result, video)}")
     return 0
 
 
@@ -66,6 +82,95 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
         s = load_scenario(name)
         print(f"{name:12s} {s.description}")
     return 0
+
+
+def _cmd_camera_accuracy(args: argparse.Namespace) -> int:
+    from cdprfollow.camera_accuracy import measure, write
+    from cdprfollow.errors import ScenarioError
+    from cdprfollow.experiment import build_experiment
+    from cdprfollow.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario, args.set or ())
+    spec = build_experiment(scenario).world.camera.spec  # the scenario's camera (intrinsics)
+    try:
+        distances = [float(v) for v in args.distances.split(",")]
+        angles = [float(v) for v in args.angles.split(",")]
+    except ValueError:
+        raise ScenarioError("--distances and --angles take comma-separated numbers, e.g. "
+                            "--distances 1.0,1.25,1.5") from None
+    from cdprfollow.sensors.camera import look_at
+
+    spec = type(spec)(**{**spec.__dict__, "pose": look_at([0.0, 0.0, 0.0], [0.0, 1.0, 0.0])})
+    rows = []
+    for model in args.models.split(","):
+        if model not in ("statistical", "rendered"):
+            raise ScenarioError(f"--models: expected statistical and/or rendered, got {model!r}")
+        rows += measure(model, distances, angles, seeds=args.seeds, frames=args.frames,
+                        spec=spec)
+    csv_path, png = write(rows, Path(args.out))
+    print(f"{'model':12s} {'dist m':>6s} {'angle':>5s}   RMS offset x, y, z (mm)   rotation (deg)")
+    for r in rows:
+        print(f"{r.model:12s} {r.distance:6.2f} {r.angle_deg:5.0f}   "
+              f"{r.spread[0] * 1e3:6.1f} {r.spread[1] * 1e3:6.1f} {r.spread[2] * 1e3:6.1f}"
+              f"          {r.rotation_spread_deg:5.1f}")
+    print(f"table: {csv_path}\nfigure: {png}")
+    return 0
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from cdprfollow.compare import parse_laws, run_compare
+    from cdprfollow.sweep import seeds_from
+
+    laws = parse_laws(args.laws)
+    seeds = seeds_from(args.seeds, args.first_seed)
+    out = Path(args.out)
+    print(f"comparing {', '.join(laws)} on {args.scenario}, seeds {seeds[0]}–{seeds[-1]} ...",
+          flush=True)
+    res = run_compare(args.scenario, laws, seeds, out, overrides=args.set or (),
+                      workers=args.workers, scheduler=args.scheduler,
+                      figure=not args.no_figures)
+    sw = res.sweep
+    print(f"{sw.ran} runs in {sw.wall_time_s:.1f} s ({sw.skipped} already done"
+          + (f", {sw.failed} failed" if sw.failed else "") + ")")
+    print(res.markdown)
+    print(f"results: {res.csv_path}  summary: {res.summary_path}"
+          + (f"  figure: {res.figure_path}" if not args.no_figures else ""))
+    return 0
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from cdprfollow.sweep import parse_grid, run_sweep, seeds_from
+
+    grid = parse_grid(args.grid or [])
+    seeds = seeds_from(args.seeds, args.first_seed)
+    n = len(seeds)
+    for values in grid.values():
+        n *= len(values)
+    where = f"scheduler {args.scheduler}" if args.scheduler else \
+        f"{args.workers or 'all'} local worker(s)"
+    print(f"sweep of {args.scenario}: {n} runs ({' × '.join(str(len(v)) for v in grid.values())}"
+          f"{' × ' if grid else ''}{len(seeds)} seeds) on {where} ...", flush=True)
+    sw = run_sweep(args.scenario, grid, seeds, Path(args.out), overrides=args.set or (),
+                   workers=args.workers, scheduler=args.scheduler,
+                   retry_failed=args.retry_failed)
+    print(f"{sw.ran} runs in {sw.wall_time_s:.1f} s ({sw.skipped} already done"
+          + (f", {sw.failed} failed" if sw.failed else "") + f"); results: {sw.path}")
+    return 0
+
+
+def _add_parallel_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--seeds", type=int, default=5, metavar="N",
+                   help="number of seeds per point (default: 5)")
+    p.add_argument("--first-seed", type=int, default=0, metavar="S",
+                   help="first seed (default: 0): seeds S … S+N−1")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a scenario field for every run (repeatable)")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--workers", type=int, default=None, metavar="W",
+                       help="local worker processes (default: all cores; 1: no pool)")
+    group.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="run on an existing Dask distributed cluster, e.g. "
+                            "tcp://127.0.0.1:8786 (needs the 'sweep' extra)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -92,6 +197,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="overwrite an output directory that already holds a run")
     run.add_argument("--no-figures", action="store_true",
                      help="skip the figures and the report (log and metrics only)")
+    run.add_argument("--video", nargs="?", const="run.gif", default=None, metavar="FILE",
+                     help="render the run with MuJoCo's offscreen renderer (EGL or OSMesa "
+                          "without a screen) to FILE in the output directory, .gif or .mp4 "
+                          "(default run.gif); needs the mujoco extra")
     run.set_defaults(func=_cmd_run)
 
     sc = sub.add_parser("scenarios", help="list the built-in scenarios",
@@ -99,6 +208,55 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument("--doc", action="store_true",
                     help="print the reference of every scenario field (Markdown)")
     sc.set_defaults(func=_cmd_scenarios)
+
+    cmp_ = sub.add_parser("compare", help="run several fusion laws on the same scenario and seeds",
+                          description="Run every law on the same scenario and seeds; write "
+                                      "comparison.csv (one row per law and seed), summary.md "
+                                      "(median and spread per law) and comparison.png. Resumes "
+                                      "an interrupted comparison in the same directory.")
+    cmp_.add_argument("scenario", nargs="?", default="acrobot",
+                      help="built-in scenario name or path to a TOML file (default: acrobot)")
+    cmp_.add_argument("--laws", default="gpm,gpm-classic,pbvs,ivw,gpm-full",
+                      help="comma-separated laws; the first is the reference of the ratios "
+                           "(default: gpm,gpm-classic,pbvs,ivw,gpm-full)")
+    cmp_.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    cmp_.add_argument("--no-figures", action="store_true", help="skip comparison.png")
+    _add_parallel_options(cmp_)
+    cmp_.set_defaults(func=_cmd_compare)
+
+    sw = sub.add_parser("sweep", help="Monte Carlo over a grid of overrides and seeds",
+                        description="Run the Cartesian product of the --grid values and the "
+                                    "seeds; append one row per run to DIR/results.csv. Rerun the "
+                                    "same command to resume: finished runs are skipped.")
+    sw.add_argument("scenario", nargs="?", default="acrobot",
+                    help="built-in scenario name or path to a TOML file (default: acrobot)")
+    sw.add_argument("--grid", action="append", metavar="KEY=V1,V2,...",
+                    help="a scenario field and its values, e.g. camera.error_scale=0.5,1,2 "
+                         "(repeatable: the grid is the product)")
+    sw.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    sw.add_argument("--retry-failed", action="store_true",
+                    help="run again the points recorded as errors")
+    _add_parallel_options(sw)
+    sw.set_defaults(func=_cmd_sweep)
+
+    ca = sub.add_parser("camera-accuracy",
+                        help="tag pose errors of the camera models against distance and angle",
+                        description="Measure the tag pose errors (bias and spread per camera "
+                                    "axis, rotation) of the statistical and/or rendered camera "
+                                    "over distances and viewing angles, with calibration errors "
+                                    "drawn per seed; writes camera_accuracy.csv and .png.")
+    ca.add_argument("scenario", nargs="?", default="acrobot",
+                    help="scenario whose camera intrinsics and errors are used")
+    ca.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    ca.add_argument("--models", default="statistical,rendered",
+                    help="comma-separated: statistical, rendered (default both)")
+    ca.add_argument("--distances", default="1.0,1.25,1.5", help="tag distances (m)")
+    ca.add_argument("--angles", default="0,30,60", help="viewing angles (deg)")
+    ca.add_argument("--seeds", type=int, default=8, help="calibration draws (default 8)")
+    ca.add_argument("--frames", type=int, default=4, help="frames per draw and point")
+    ca.add_argument("--set", action="append", metavar="KEY=VALUE",
+                    help="override a scenario field (e.g. camera.error_scale=2)")
+    ca.set_defaults(func=_cmd_camera_accuracy)
     return parser
 
 

@@ -31,7 +31,7 @@ from scipy.linalg.lapack import dgesvd as _dgesvd
 from cdprfollow import baselines, control, spatial
 from cdprfollow.cdpr import Cdpr
 from cdprfollow.errors import ConvergenceError, ModelError
-from cdprfollow.tasks import DistanceTask, PoseTask, estimate_plane
+from cdprfollow.tasks import DistanceTask, PoseTask
 from cdprfollow.trajectory import StraightLineTrajectory, Waypoint, target_pose_from_tag
 
 Phase = Literal["waiting", "hold", "path", "arrived"]
@@ -204,14 +204,29 @@ class SurfaceFollowingController:
     # -- planning ------------------------------------------------------------------------------
 
     def _plan(self, t: float, platform_pose: np.ndarray, tags: Mapping[str, np.ndarray]) -> None:
+        """Hold above the start tag, then plan the path once the target tag has been seen.
+
+        The hold position is s* above the start tag (the platform's own position when the
+        start tag is not in view); its orientation is the target's once the target has been
+        seen, the start tag's before. The path starts at ``path_start_time`` or at the first
+        sight of the target after it, from the platform's measured position.
+        """
         cfg = self.config
         if self._goal_pose is None and "target" in tags:
             self._goal_pose = target_pose_from_tag(tags["target"], cfg.desired_distance)
-        if self._hold_pose is None and self._goal_pose is not None:
+            if self._hold_pose is not None:  # turn towards the target's yaw while holding
+                self._hold_pose = spatial.make_pose(self._goal_pose[:3, :3],
+                                                    self._hold_pose[:3, 3])
+        if self._hold_pose is None:
             start_tag = tags.get("start")
-            position = (target_pose_from_tag(start_tag, cfg.desired_distance)[:3, 3]
-                        if start_tag is not None else platform_pose[:3, 3])
-            self._hold_pose = spatial.make_pose(self._goal_pose[:3, :3], position)
+            if start_tag is not None:
+                above = target_pose_from_tag(start_tag, cfg.desired_distance)
+            elif self._goal_pose is not None:
+                above = spatial.make_pose(self._goal_pose[:3, :3], platform_pose[:3, 3])
+            else:
+                return
+            rotation = self._goal_pose[:3, :3] if self._goal_pose is not None else above[:3, :3]
+            self._hold_pose = spatial.make_pose(rotation, above[:3, 3])
         if (self.trajectory is None and self._goal_pose is not None
                 and t >= cfg.path_start_time):
             self.trajectory = StraightLineTrajectory(
@@ -261,20 +276,17 @@ class SurfaceFollowingController:
         rank = int(np.sum(sv > cfg.rtol * sv[0]))
         a_pinv = (vt[:rank].T / sv[:rank]) @ uu[:, :rank].T
         e1 = self.distance_task.error(distances)
-        j1 = None
-        if cfg.law == "gpm-full":
+        if cfg.law == "gpm-full" or cfg.interaction == "full":
+            # the sign-corrected full form of eq. (2) at the plane estimated online, for the
+            # beam model that is running
             try:
                 j1 = baselines.full_distance_interaction(self.sensor_positions, distances,
                                                          cfg.beam) @ a_pinv
             except ModelError:
                 # distances no plane can produce (a crease in the cone): constant eq. (4)
                 j1 = self._l1_constant @ a_pinv
-        if j1 is None:
-            normals = None
-            if cfg.interaction == "full":
-                normal, _ = estimate_plane(self.sensor_positions, distances)
-                normals = np.tile(normal, (n, 1))
-            j1 = self.distance_task.jacobian(a_pinv, distances, normals)
+        else:
+            j1 = self._l1_constant @ a_pinv  # eq. (4), (16)
         e2, j2 = self.pose_task.evaluate(a_pinv, pose, desired, check=False)
         lambda2 = cfg.lambda1 * cfg.gain_ratio
         e2_eff = e2.copy()

@@ -39,6 +39,10 @@ from cdprfollow.surfaces import Plane, Surface, fuselage_scene
 LEVEL = np.diag([1.0, -1.0, -1.0])
 """ʷR_p of a level platform (z_p down, DESIGN.md §1)."""
 
+REAL_TIME_TARGETS = {"kinematic": 50.0, "elastic": 50.0, "mujoco": 20.0}
+"""Real-time factor each plant must reach (the outcome check "speed"): the MuJoCo plant runs
+its physics at ≥ 1 kHz, i.e. 100 dynamic steps per 0.1 s control tick."""
+
 _STREAMS = ("robot", "lengths", "sensors", "camera", "tension_noise")
 
 
@@ -106,6 +110,24 @@ def controller_config(s: Scenario) -> ControllerConfig:
         tension_task=s.control.tension.enabled, tension_gain=s.control.tension.gain)
 
 
+def build_camera(s: Scenario, spec: CameraSpec, surface: Surface,
+                 rng: np.random.Generator) -> StatisticalCamera | Any:
+    """The camera of ``camera.model``: the statistical model, or rendered frames with a real
+    AprilTag detector (:mod:`cdprfollow.sensors.rendered`, needs OpenCV)."""
+    tags = [TagSpec("start", s.tags.start.size), TagSpec("target", s.tags.target.size),
+            TagSpec("mp", s.tags.mp_size, on_platform=True)]
+    if s.camera.model == "rendered":
+        try:
+            from cdprfollow.sensors.rendered import RenderedCamera, RenderSpec
+        except ImportError as exc:  # pragma: no cover - depends on the installation
+            raise ScenarioError("camera.model: 'rendered' needs OpenCV; install it with "
+                                "pip install 'cdpr-follow[camera]'") from exc
+        reference = tag_pose_on_surface(surface, s.tags.reference.xy, s.tags.reference.yaw_deg)
+        render = RenderSpec(noise_std=s.camera.pixel_noise * s.camera.error_scale)
+        return RenderedCamera(spec, tags, rng, reference, s.tags.reference.size, render)
+    return StatisticalCamera(spec, tags, rng)
+
+
 def build_plant(s: Scenario, true_robot: Cdpr, surface: Surface,
                 rng: np.random.Generator) -> Plant:
     """The simulated robot of ``plant.model``, at the scenario's initial pose.
@@ -124,7 +146,8 @@ def build_plant(s: Scenario, true_robot: Cdpr, surface: Surface,
 
         return MujocoPlant(true_robot, t0, tensions0, length_offsets=offsets,
                            physics_dt=s.plant.physics_period, damping_time=s.plant.damping_time,
-                           tension_limit=s.plant.tension_limit, surface=surface)
+                           tension_limit=s.plant.tension_limit, surface=surface,
+                           winch_time_constant=s.plant.winch_time_constant)
     return ElasticPlant(true_robot, t0, tensions0, length_offsets=offsets)
 
 
@@ -148,6 +171,13 @@ def build_experiment(s: Scenario) -> Experiment:
                                      err.stiffness_rel_std)
     surface = build_surface(s)
     plant = build_plant(s, true_robot, surface, rng["lengths"])
+    if s.plant.sensor_geometry == "mujoco":
+        if s.plant.model != "mujoco":
+            raise ScenarioError("plant.sensor_geometry: `mujoco` needs plant.model = mujoco, "
+                                f"got plant.model = {s.plant.model}")
+        from cdprfollow.plants.mujoco import MujocoGeometry
+
+        surface = MujocoGeometry(plant, surface)  # the beams (and their ground truth) hit it
     sc = s.sensors
     spec = DistanceSensorSpec(kind=sc.kind, cone_half_angle=math.radians(sc.cone_half_angle_deg),
                               noise_std=sc.noise_std, quantum=sc.quantum,
@@ -160,10 +190,7 @@ def build_experiment(s: Scenario) -> Experiment:
     cam_spec = CameraSpec(pose=look_at(s.camera.position, s.camera.look_at),
                           period=s.camera.period, latency=s.camera.latency)
     cam_spec = cam_spec.scaled(bias=s.camera.error_scale, noise=s.camera.error_scale)
-    camera = StatisticalCamera(cam_spec, [TagSpec("start", s.tags.start.size),
-                                          TagSpec("target", s.tags.target.size),
-                                          TagSpec("mp", s.tags.mp_size, on_platform=True)],
-                               rng["camera"])
+    camera = build_camera(s, cam_spec, surface, rng["camera"])
     mounting = mp_tag_mounting(s)
     world = World(plant=plant, surface=surface, sensors=sensors, camera=camera, tag_poses=tags,
                   mp_tag_mounting=mounting,
@@ -226,7 +253,8 @@ def run_experiment(s: Scenario, out_dir: Path | None = None, *, force: bool = Fa
     w = exp.world
     log = RunLog(w.sensors.positions.shape[0], w.plant.robot.n_cables,
                  path=(out_dir / "log.csv") if out_dir is not None else None,
-                 desired_distance=s.task.desired_distance)
+                 desired_distance=s.task.desired_distance,
+                 extra_columns=w.plant.diagnostic_names)
     start = time.perf_counter()
     # The loop works on tiny matrices: BLAS threads only add synchronisation overhead.
     with threadpool_limits(limits=1, user_api="blas"):
@@ -240,17 +268,20 @@ def run_experiment(s: Scenario, out_dir: Path | None = None, *, force: bool = Fa
     metrics.update({
         "scenario": s.name, "seed": s.simulation.seed, "simulated_time_s": s.simulation.duration,
         "wall_time_s": wall, "real_time_factor": s.simulation.duration / wall,
+        "real_time_factor_target": REAL_TIME_TARGETS[s.plant.model],
         "lambda1": s.lambda1, "designed_settling_time_s": s.task.settling_time,
         "tension_band_n": [band_low, s.robot.tension_max],
         "calibration_offsets_mm": [float(v) * 1e3 for v in w.sensors.calibration_offsets],
     })
+    metrics.update(dynamics_metrics(log, w.plant, s.trajectory.start_time))
     metrics["checks"] = {c.name: c.passed for c in outcome_checks(metrics, s.task.settling_time)}
     if out_dir is not None:
         (out_dir / "metrics.json").write_text(json.dumps(_jsonable(metrics), indent=2) + "\n")
         (out_dir / "scenario.json").write_text(json.dumps(s.to_dict(), indent=2) + "\n")
         if make_figures:
             draw_figures(exp, log, metrics, out_dir)
-            write_report(out_dir, s.name, metrics, s.task.settling_time, notes=report_notes(s))
+            write_report(out_dir, s.name, metrics, s.task.settling_time,
+                         notes=report_notes(s, metrics))
     return RunResult(exp, log, metrics, out_dir)
 
 
@@ -266,9 +297,57 @@ def _jsonable(x: Any) -> Any:
     return x
 
 
-def report_notes(s: Scenario) -> list[str]:
+def dynamics_metrics(log: RunLog, plant: Plant, path_start_time: float) -> dict[str, Any]:
+    """Swing and physics rate of a dynamic plant (none for the quasi-static plants).
+
+    ``swing_max_mm`` / ``swing_rms_mm``: largest and RMS distance between the dynamic pose and
+    the quasi-static pose of the same unstretched lengths once the path has started (the
+    log's ``swing`` column); ``swing_rot_max_deg`` likewise for the orientation;
+    ``speed_max_mm_s``: the platform's peak speed; ``physics_rate_hz``: physics steps per
+    simulated second.
+    """
+    if "swing" not in log.columns:
+        return {}
+    t = log["t"]
+    on_path = t >= path_start_time
+    swing, swing_rot = log["swing"][on_path], log["swing_rot"][on_path]
+    out: dict[str, Any] = {
+        "swing_max_mm": float(np.nanmax(swing)) * 1e3 if swing.size else float("nan"),
+        "swing_rms_mm": float(np.sqrt(np.nanmean(swing ** 2))) * 1e3 if swing.size
+        else float("nan"),
+        "swing_rot_max_deg": math.degrees(float(np.nanmax(swing_rot))) if swing.size
+        else float("nan"),
+        "speed_max_mm_s": float(np.nanmax(log["speed"])) * 1e3,
+    }
+    rate = getattr(plant, "physics_rate", None)
+    if rate is not None:
+        out["physics_rate_hz"] = float(rate)
+    return out
+
+
+def report_notes(s: Scenario, metrics: dict[str, Any] | None = None) -> list[str]:
     """Notes printed in the report about how this simulation relates to the paper."""
-    return [
+    m = metrics or {}
+    dynamic = []
+    if s.plant.model == "mujoco":
+        dynamic = [
+            f"MuJoCo plant: physics at {m.get('physics_rate_hz', float('nan')):.0f} Hz, "
+            f"control at {1.0 / s.control.period:.0f} Hz; platform mass {s.robot.mass:g} kg with "
+            "the inertia of its 0.18 × 0.18 × 0.15 m box; elastic cables that only pull "
+            f"(EA/L0, damping τ = {s.plant.damping_time * 1e3:g} ms); winches with a "
+            f"{s.plant.winch_time_constant * 1e3:g} ms velocity lag. Real-time factor "
+            f"{m.get('real_time_factor', float('nan')):.0f}× (target "
+            f"{REAL_TIME_TARGETS['mujoco']:g}×).",
+            f"Swing on the path (dynamic pose against the quasi-static pose of the same "
+            f"unstretched lengths): max {m.get('swing_max_mm', float('nan')):.3f} mm, RMS "
+            f"{m.get('swing_rms_mm', float('nan')):.3f} mm, max "
+            f"{m.get('swing_rot_max_deg', float('nan')):.3f}°. "
+            + ("The distance beams hit the MuJoCo geometry (MuJoCo's ray casts) behind the "
+               "same beam model (docs/plants.md)." if s.plant.sensor_geometry == "mujoco" else
+               "The distance beams hit the same analytic surface as with the other plants "
+               "(docs/plants.md)."),
+        ]
+    return dynamic + [
         f"λ1 = ln(1/{s.task.settling_band:g})/{s.task.settling_time:g} s = {s.lambda1:.3f} 1/s "
         f"(the paper gives the settling time, not the gain); r_λ = {s.task.gain_ratio:g}.",
         f"Plant: {s.plant.model}; the true robot differs from the controller's model "
@@ -294,3 +373,10 @@ def draw_figures(exp: Experiment, log: RunLog, metrics: dict[str, Any], out_dir:
     figures.truth(log, metrics, ts, out_dir / "truth.png")
     figures.tensions(log, (s.robot.tension_min, s.robot.tension_margin, s.robot.tension_max),
                      metrics, ts, out_dir / "tensions.png")
+    camera = exp.world.camera
+    if hasattr(camera, "draw_detections") and getattr(camera, "last_frame", None) is not None:
+        import cv2
+
+        cv2.imwrite(str(out_dir / "camera_frame.png"), camera.draw_detections())
+    if "swing" in log.columns:
+        figures.swing(log, metrics, ts, out_dir / "swing.png")

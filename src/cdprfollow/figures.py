@@ -180,6 +180,25 @@ def tensions(log: RunLog, limits: tuple[float, float, float], metrics: dict[str,
     return _save(fig, out)
 
 
+def swing(log: RunLog, metrics: dict[str, Any], path_start: float, out: Path) -> Path:
+    """Dynamic plants: the platform's swing away from its quasi-static pose, and its speed."""
+    t = log["t"]
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 4.6), sharex=True)
+    ax1.plot(t, log["swing"] * 1e3, lw=0.9, label="position (mm)")
+    ax1.plot(t, np.degrees(log["swing_rot"]) * 10.0, lw=0.9, label="orientation (° × 10)")
+    ax1.set_ylabel("swing")
+    ax1.set_title("Swing: dynamic pose against the quasi-static pose of the same lengths")
+    ax1.legend(fontsize=7)
+    ax1.grid(alpha=0.3)
+    ax2.plot(t, log["speed"] * 1e3, lw=0.9, color="tab:green")
+    ax2.set_ylabel("speed (mm/s)")
+    ax2.set_xlabel("time (s)")
+    ax2.grid(alpha=0.3)
+    for ax in (ax1, ax2):
+        _events(ax, metrics, path_start)
+    return _save(fig, out)
+
+
 def truth(log: RunLog, metrics: dict[str, Any], path_start: float, out: Path) -> Path:
     """True distance error (mean over beams) and tilt against the surface, over time."""
     ok = np.isfinite(log["dist_err"])

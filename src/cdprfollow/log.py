@@ -17,7 +17,10 @@ One row per control tick. Columns (SI units; poses as position + unit quaternion
   velocity saturation;
 * ``gt_*``: true platform position in the true target frame F_t (m) — the paper's C-Track
   ground truth (Fig. 8); ``vis_*``: the camera's platform position in the camera's target
-  frame (m) and θu of the platform relative to the desired pose (rad) — the paper's Fig. 7.
+  frame (m) and θu of the platform relative to the desired pose (rad) — the paper's Fig. 7;
+* then the plant's own signals, if it has any (``extra_columns``, from
+  :attr:`Plant.diagnostic_names <cdprfollow.plants.base.Plant.diagnostic_names>`; the MuJoCo
+  plant logs the platform's speed and its swing away from the quasi-static pose).
 
 The file is flushed every ``flush_every`` rows, so an interrupted run keeps what it had.
 """
@@ -58,7 +61,8 @@ class RunLog:
     """
 
     def __init__(self, n_sensors: int, n_cables: int, path: str | Path | None = None,
-                 desired_distance: float = 0.2, flush_every: int = 60) -> None:
+                 desired_distance: float = 0.2, flush_every: int = 60,
+                 extra_columns: tuple[str, ...] | list[str] = ()) -> None:
         self.n_sensors = n_sensors
         self.n_cables = n_cables
         self.desired_distance = desired_distance
@@ -74,7 +78,9 @@ class RunLog:
             + [f"tension_{i}" for i in c] + ["incompat", "saturation"]
             + ["gt_x", "gt_y", "gt_z"]
             + ["vis_x", "vis_y", "vis_z", "vis_tux", "vis_tuy", "vis_tuz"]
+            + list(extra_columns)
         )
+        self._n_extra = len(extra_columns)
         self.index = {name: i for i, name in enumerate(self.columns)}
         self._raw: list[np.ndarray] = []
         self._blocks: list[np.ndarray] = []
@@ -149,12 +155,15 @@ class RunLog:
                 vis_p = t_inv[:3, :3] @ est[:3, 3] + t_inv[:3, 3]
                 rel = (self._desired_rotation.T @ est[:3, :3]).ravel()
         wp = out.waypoint.position if out.waypoint is not None else np.full(3, np.nan)
-        self._raw.append(np.concatenate([
+        parts = [
             [t, PHASES[out.phase]], pose[:3, :3].ravel(), pose[:3, 3], cam,
             meas.distances, true_d, [dist_err, np.nan], out.e1, out.e2, wp,
             out.cable_velocity, commanded_lengths, self._nan_cables, plant.tensions,
             [incompat, out.saturation], gt, vis_p, rel,
-        ]))
+        ]
+        if self._n_extra:
+            parts.append(plant.diagnostics())
+        self._raw.append(np.concatenate(parts))
         if self._writer is not None and len(self._raw) - self._written >= self._flush_every:
             self.flush()
 
@@ -180,14 +189,14 @@ class RunLog:
         l_col = 3 * n + 2 + 6 + 3 + 2 * m
         middle[:, l_col:l_col + m] = _lengths(rot, true_p, self._robot)
         block = np.hstack([raw[:, :2], true_p, _quaternions(true_r), cam_p, _quaternions(cam_r),
-                           middle, vis_tu])
+                           middle, vis_tu, raw[:, i + 9:]])
         self._blocks.append(block)
         self._derived = len(self._raw)
 
     def flush(self) -> None:
         """Write the rows not yet on disk."""
         self._derive()
-        if self._writer is None:
+        if self._writer is None or not self._blocks:
             return
         data = np.vstack(self._blocks) if len(self._blocks) > 1 else self._blocks[0]
         self._blocks = [data]

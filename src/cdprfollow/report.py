@@ -55,8 +55,11 @@ def outcome_checks(m: dict[str, Any], designed_settling: float) -> list[Check]:
         Check("completed", "the path ran to its end", bool(m["completed"])),
     ]
     if "real_time_factor" in m:
-        checks.append(Check("speed", "wall time ≤ 1/50 of simulated time",
-                            m["real_time_factor"] >= 50.0))
+        # 50× for the quasi-static plants; a run may set its own target (the MuJoCo plant's
+        # 1 kHz physics: 20×)
+        target = float(m.get("real_time_factor_target", 50.0))
+        checks.append(Check("speed", f"wall time ≤ 1/{target:g} of simulated time",
+                            m["real_time_factor"] >= target))
     return checks
 
 
@@ -111,6 +114,8 @@ FIGURES = [
     ("side_view.png", "Side view of the path over the surface"),
     ("truth.png", "True distance and parallelism"),
     ("tensions.png", "Cable tensions"),
+    ("swing.png", "Swing of the platform (dynamic plant)"),
+    ("camera_frame.png", "The rendered camera's last frame, with the detected tags"),
 ]
 
 

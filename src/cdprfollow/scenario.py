@@ -98,13 +98,25 @@ class PlantConfig:
         "physics engine (platform mass and box inertia, elastic cables that only pull, swing; "
         "needs the `mujoco` extra)", "chosen")
     physics_period: float = _f(1e-3, "s", "`mujoco`: longest physics step; the step used is "
-                               "the largest that divides the control period (1/30 s → 34 steps "
-                               "of 0.98 ms, ≥ 1 kHz)", "chosen", minimum=0.0,
+                               "the largest one that divides the control period into whole "
+                               "steps (0.1 s → 100 steps of 1 ms; 1/30 s → 34 of 0.98 ms)",
+                               "chosen",
+                               minimum=0.0,
                                exclusive_minimum=True, maximum=0.01)
-    damping_time: float = _f(1e-3, "s", "`mujoco`: τ of the cables' Kelvin–Voigt damping, "
-                             "t = (EA/L0)·max(0, l − L0 + τ l̇) (≈ 4 % damping ratio on the "
-                             "slowest platform mode, 12 Hz, ≈ 10 % on the fastest, 33 Hz)",
-                             "chosen", minimum=0.0)
+    damping_time: float = _f(2e-3, "s", "`mujoco`: τ of the cables' Kelvin–Voigt damping, "
+                             "t = (EA/L0)·max(0, l − L0 + τ l̇): damping ratio τω/2, ≈ 5 % on "
+                             "the slowest platform modes (8–12 Hz), ≈ 20 % on the fastest "
+                             "(33 Hz)", "chosen", minimum=0.0)
+    winch_time_constant: float = _f(0.05, "s", "`mujoco`: the winches' velocity follows the "
+                                    "command with this first-order lag (a servo drive's velocity "
+                                    "loop). 0: the velocity jumps at every command, which "
+                                    "excites the platform's 8–33 Hz modes (7× the swing)",
+                                    "chosen",
+                                    minimum=0.0)
+    sensor_geometry: Literal["analytic", "mujoco"] = _f(
+        "analytic", "-", "`mujoco`: what the distance beams hit. `analytic`: the scenario's "
+        "surface, shared by every plant; `mujoco`: the MuJoCo model's geometry generated from "
+        "it, through MuJoCo's ray casts (same cone, noise, rate)", "chosen")
     tension_limit: float = _f(400.0, "N", "`mujoco`: largest pull of a winch (its torque "
                               "limit); well above robot.tension_max so that the admissible "
                               "range is checked on the log, not enforced by a clip", "chosen",
@@ -164,10 +176,13 @@ class TagConfig:
 
 @dataclass
 class TagsConfig:
-    """Start and target tags (on the surface) and the platform's tag."""
+    """Start and target tags (on the surface), the reference tag (on the floor: its pose in
+    F_w, measured offline, gives the camera's pose to the rendered camera) and the platform's
+    tag."""
 
     start: TagConfig = field(default_factory=lambda: TagConfig(xy=[0.6, 0.35]))
     target: TagConfig = field(default_factory=lambda: TagConfig(xy=[0.6, 0.72]))
+    reference: TagConfig = field(default_factory=lambda: TagConfig(xy=[0.3, 0.1]))
     mp_size: float = _f(0.064, "m", "size of the tag on the platform", "paper", minimum=0.0,
                         exclusive_minimum=True)
     mp_position: list[float] = _f([0.0, 0.09, -0.075], "m", "nominal position of the platform "
@@ -179,10 +194,16 @@ class TagsConfig:
 class CameraConfig:
     """The external camera (IDS uEye 3240CP in the paper)."""
 
-    model: Literal["statistical"] = _f("statistical", "-", "camera model (the rendered camera "
-                                       "with a real detector plugs in here)", "chosen")
-    position: list[float] = _f([0.6, -0.75, 0.85], "m", "optical centre in F_w (in front of "
-                               "the cell)", "chosen")
+    model: Literal["statistical", "rendered"] = _f(
+        "statistical", "-", "`statistical`: per-run biases and per-frame noise drawn from a "
+        "model; `rendered`: 640×480 frames of the real 36h11 bitmaps, OpenCV's AprilTag "
+        "detector, IPPE poses with drawn calibration errors, through the reference tag",
+        "chosen")
+    pixel_noise: float = _f(2.0, "gray levels", "sensor noise of the rendered frames (0–255 "
+                            "scale)", "chosen", minimum=0.0)
+    position: list[float] = _f([0.35, -0.75, 0.85], "m", "optical centre in F_w (in front of "
+                               "the cell, off the path's axis so that the platform does not "
+                               "hide the target tag)", "chosen")
     look_at: list[float] = _f([0.6, 0.55, 0.25], "m", "point on the optical axis", "chosen")
     period: float = _f(1.0 / 30.0, "s", "one frame every 1/30 s", "paper", minimum=0.0,
                        exclusive_minimum=True)
@@ -250,8 +271,10 @@ class TensionTaskConfig:
 class ControlConfig:
     """The control loop."""
 
-    period: float = _f(1.0 / 30.0, "s", "control period: the loop runs at the camera's frame "
-                       "rate, as visual-servoing loops do (not published)", "chosen",
+    period: float = _f(0.1, "s", "control period: one velocity command per \"timestep "
+                       "(0.1 s)\", at which the paper places its waypoints; the latest "
+                       "distance reading and camera frame are used at each tick (1/30 s, the "
+                       "camera's rate, gives nearly the same metrics)", "derived",
                        minimum=0.0, exclusive_minimum=True)
     max_cable_velocity: float = _f(0.10, "m/s", "saturation of each cable velocity (uniform "
                                    "scaling)", "chosen", minimum=0.0, exclusive_minimum=True)

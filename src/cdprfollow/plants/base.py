@@ -50,6 +50,14 @@ class Plant(ABC):
 
     _last_command: np.ndarray | None = None
 
+    diagnostic_names: tuple[str, ...] = ()
+    """Names (with their unit in the plant's docs) of the extra signals the run log records
+    for this plant (:meth:`diagnostics`); none for the quasi-static plants."""
+
+    def diagnostics(self) -> np.ndarray:
+        """Current values of :attr:`diagnostic_names`, shape (len(diagnostic_names),)."""
+        return np.empty(0)
+
     @abstractmethod
     def step(self, cable_velocity: np.ndarray, dt: float) -> None:
         """Apply cable velocities (m/s, shape (m,)) for ``dt`` seconds."""

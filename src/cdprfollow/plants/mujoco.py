@@ -26,11 +26,11 @@ constant (stiffness-proportional damping, ``c_i = τ EA_i / L0_i``). It never pu
 clip at 0 is MuJoCo's actuator force range ``[−t_limit, 0]`` (a tendon actuator's negative
 force shortens the tendon, i.e. pulls). The damping acts only inside the clip, so a cable
 cannot push; the one artefact is that a slack cable that is being stretched faster than
-``|l − L0|/τ`` (within ≈ 0.1 mm of taut at 0.1 m/s with τ = 1 ms) starts pulling slightly
+``|l − L0|/τ`` (within ≈ 0.2 mm of taut at 0.1 m/s with τ = 2 ms) starts pulling slightly
 before it is taut.
 
 Why an actuator rather than forces computed in Python each physics step: the whole cable law
-runs inside MuJoCo's C step, so a control tick is one ``mj_step(..., nstep=n)`` call and the
+runs inside MuJoCo's C step, so a control tick is a few ``mj_step(..., nstep=k)`` calls and the
 physics can run at ≥ 1 kHz without a Python loop per physics step (that alone would cost
 more than the whole quasi-static run). The actuator is MuJoCo's ``general`` actuator with
 
@@ -39,24 +39,31 @@ more than the whole quasi-static run). The actuator is MuJoCo's ``general`` actu
   affine), so ``force = EA − EA a_i (l + τ l̇) = −(EA/L0)(l − L0 + τ l̇)``: the stiffness
   ``EA/L0`` follows L0 exactly (a fixed tendon stiffness would drift by tens of per cent over
   the workspace as the cables pay out);
-* velocity-commanded winches: ``L̇0 = u``, so within a control tick of length Δ the control
-  is the constant ``(1/(L0 + uΔ) − 1/L0)/Δ``. ``1/L0`` then moves linearly over the tick and
-  is exact at every tick (it is also re-set exactly there); L0 itself differs from the linear
-  ramp by ≤ (uΔ)²/(4 L0) mid-tick (≈ 3 µm at 0.1 m/s and 30 Hz, 0.1 N at 25 kN/m), nothing at
-  the ticks.
+* velocity-commanded winches: ``L̇0 = v_w``, the winch velocity, which follows the command u
+  with a first-order lag ``τ_w`` (a servo drive's velocity loop): ``v̇_w = (u − v_w)/τ_w``
+  (``τ_w = 0``: ``v_w = u``). A tick is split into chunks of ≤ τ_w/5 of physics steps; L0 and
+  v_w are exact (closed form) at the chunk ends, and the control over a chunk of length h is
+  the constant ``(1/L0_end − 1/L0_start)/h``, so ``1/L0`` moves linearly over it and is re-set
+  exactly at its end. L0 then differs from its exact course by ≤ (v h)²/(4 L0) mid-chunk
+  (≈ 3 µm for a whole 1/30 s tick at 0.1 m/s, 0.1 N at 25 kN/m; far less with the default
+  10 ms chunks). Once the winch stops, L0 is the integral of the command (a lag, not a loss).
 
 The tension limit ``t_limit`` stands for the winch's torque limit (it clips the pull; it is
 not the admissible range of the scenario's outcome checks, which is smaller so that a
 violation shows in the log instead of being hidden by the clip).
 
-Distance sensors: the beams are cast on the same analytic :class:`~cdprfollow.surfaces.Surface`
-the other plants use (the world owns it), so every plant shares one sensor model (noise, rate,
-cone); the MuJoCo geometry is for contacts and rendering, and :meth:`MujocoPlant.ray` casts a
-ray on it with ``mj_ray`` (the tests check that both agree). The camera observes the simulated
-platform pose (:attr:`pose`).
+Distance sensors: by default the beams are cast on the same analytic
+:class:`~cdprfollow.surfaces.Surface` the other plants use (the world owns it), so every plant
+shares one sensor model (noise, rate, cone); the MuJoCo geometry is then for contacts and
+rendering, and :meth:`MujocoPlant.ray` casts a ray on it with ``mj_ray`` (the tests check that
+both agree). With ``plant.sensor_geometry = "mujoco"`` the world's surface is
+:class:`MujocoGeometry`, whose ray casts are MuJoCo's (``mj_multiRay`` on the model's
+geometry), behind the same beam model. The camera observes the simulated platform pose
+(:attr:`pose`).
 
 The integrator is MuJoCo's ``implicitfast`` (the cables' damping is integrated implicitly), at a
-physics period ``≤ physics_dt`` that divides the control period (1/30 s → 34 steps of 0.98 ms).
+physics period ``≤ physics_dt`` that divides the control period (0.1 s → 100 steps of 1 ms,
+1/30 s → 34 steps of 0.98 ms).
 """
 
 from __future__ import annotations
@@ -79,12 +86,22 @@ except ImportError:  # pragma: no cover - exercised only without mujoco
 PLATFORM_SIZE = (0.18, 0.18, 0.15)
 """Size (x, y, z) of the platform box (m): the paper's ACROBOT platform."""
 
-DEFAULT_DAMPING_TIME = 1e-3
-"""τ of the cables' Kelvin–Voigt damping (s): with the default robot it gives a damping ratio
-of ≈ 4 % to the slowest platform mode (12 Hz) and ≈ 10 % to the fastest (33 Hz)."""
+DEFAULT_DAMPING_TIME = 2e-3
+"""τ of the cables' Kelvin–Voigt damping (s): the damping ratio of a platform mode of
+frequency ω is ≈ τω/2, with the default robot ≈ 5 % on the slowest modes (8–12 Hz) and ≈ 20 %
+on the fastest (33 Hz)."""
 
 DEFAULT_TENSION_LIMIT = 400.0
 """Largest pull of a winch (N): five times the admissible 80 N, so it never hides a violation."""
+
+DEFAULT_WINCH_TIME_CONSTANT = 0.05
+"""Time constant (s) of the winches' velocity response (0: the velocity is the command)."""
+
+_CHUNKS_PER_TIME_CONSTANT = 5
+"""Within a tick, 1/L0 is linear over chunks of at most τ_w / 5 of physics steps."""
+
+_STIFFNESS_REFRESH = 0.5
+"""Simulated time (s) between two evaluations of the stiffness used by the swing estimate."""
 
 _WORKSPACE_MARGIN = 0.5
 """How far (m) the generated surface geometry extends beyond the exit points' footprint."""
@@ -170,7 +187,7 @@ def surface_geoms(surface: Surface, bounds: tuple[float, float, float, float]) -
             z = np.where(finite, z, zmin)
             zmax = float(z.max())
             span = max(zmax - zmin, 1e-6)
-            data = (z - zmin) / span
+            data = ((z - zmin) / span)[::-1]  # MuJoCo's first hfield row is at the largest y
             assets.append(f'<hfield name="{name}" nrow="{ny}" ncol="{nx}" '
                           f'size="{hx:.6g} {hy:.6g} {span:.17g} 0.01" '
                           f'elevation="{_fmt(data)}"/>')
@@ -179,11 +196,12 @@ def surface_geoms(surface: Surface, bounds: tuple[float, float, float, float]) -
     return geoms, assets
 
 
-def build_mjcf(robot: Cdpr, pose: np.ndarray, unstretched: np.ndarray, *, physics_dt: float,
+def build_mjcf(robot: Cdpr, pose: np.ndarray, *, physics_dt: float,
                damping_time: float, tension_limit: float, surface: Surface | None) -> str:
-    """The MJCF (MuJoCo XML) of the robot at ``pose`` with unstretched lengths ``unstretched``.
+    """The MJCF (MuJoCo XML) of the robot with its platform at ``pose``.
 
-    See the module docstring for the model. Returns the XML text.
+    See the module docstring for the model; the unstretched lengths are the actuators'
+    activations (``1/L0``), set on the ``MjData``. Returns the XML text.
     """
     m = robot.n_cables
     ea = robot.stiffness
@@ -247,8 +265,9 @@ class MujocoPlant(Plant):
     """A CDPR simulated with dynamics: platform mass and inertia, elastic cables, swing.
 
     Same interface as :class:`~cdprfollow.plants.elastic.ElasticPlant`: the winches are
-    velocity-controlled (``L̇0 = u``), :meth:`step` advances ``dt`` seconds of physics in
-    steps of at most ``physics_dt``. The model is described in the module docstring.
+    velocity-controlled (``L̇0`` follows the command with the lag ``winch_time_constant``),
+    :meth:`step` advances ``dt`` seconds of physics in steps of at most ``physics_dt``. The
+    model is described in the module docstring; docs/plants.md compares the plants.
 
     Args:
         robot: the true robot.
@@ -263,6 +282,8 @@ class MujocoPlant(Plant):
         start_at_equilibrium: start at the quasi-static equilibrium of the initial unstretched
             lengths (:meth:`Cdpr.elastic_equilibrium`), at rest; if False, release the platform
             at rest at ``initial_pose`` (it then oscillates towards the equilibrium).
+        winch_time_constant: τ_w (s) of the winches' first-order velocity response (0: the
+            winch velocity is the command).
 
     Attributes:
         model, data: the MuJoCo model and data (``mujoco.MjModel``, ``mujoco.MjData``).
@@ -273,20 +294,29 @@ class MujocoPlant(Plant):
                  length_offsets: np.ndarray | None = None, *, physics_dt: float = 1e-3,
                  damping_time: float = DEFAULT_DAMPING_TIME,
                  tension_limit: float = DEFAULT_TENSION_LIMIT, surface: Surface | None = None,
-                 settle_time: float = 0.0, start_at_equilibrium: bool = True) -> None:
+                 settle_time: float = 0.0, start_at_equilibrium: bool = True,
+                 winch_time_constant: float = DEFAULT_WINCH_TIME_CONSTANT) -> None:
         require_mujoco()
-        for name, value, lo in (("physics_dt", physics_dt, 0.0), ("damping_time", damping_time,
-                                                                   -1.0),
-                                ("tension_limit", tension_limit, 0.0),
-                                ("settle_time", settle_time, -1.0)):
-            if not (math.isfinite(float(value)) and float(value) > lo
-                    and (lo < 0.0 or float(value) > 0.0)):
+        for name, value, strict in (("physics_dt", physics_dt, True),
+                                    ("damping_time", damping_time, False),
+                                    ("tension_limit", tension_limit, True),
+                                    ("settle_time", settle_time, False),
+                                    ("winch_time_constant", winch_time_constant, False)):
+            x = float(value)
+            if not (math.isfinite(x) and (x > 0.0 if strict else x >= 0.0)):
                 raise ModelError(f"MujocoPlant: {name} must be finite and "
-                                 f"{'≥ 0' if lo < 0 else '> 0'}, got {value!r}")
+                                 f"{'> 0' if strict else '≥ 0'}, got {value!r}")
         self.robot = robot
         self.physics_dt = float(physics_dt)
         self.damping_time = float(damping_time)
         self.tension_limit = float(tension_limit)
+        self.winch_time_constant = float(winch_time_constant)
+        self._winch_velocity = np.zeros(robot.n_cables)
+        self._k_inv: np.ndarray | None = None
+        self._weight_w = robot.mass * np.asarray(robot.gravity, dtype=float)
+        cx, cy, cz = (float(c) for c in robot.center_of_mass)
+        self._com_skew = np.array([[0.0, -cz, cy], [cz, 0.0, -cx], [-cy, cx, 0.0]])
+        self._k_time = 0.0
         self._unstretched = robot.unstretched_for(initial_pose, initial_tensions)
         if length_offsets is not None:
             self._unstretched = self._unstretched + np.asarray(length_offsets, dtype=float)
@@ -294,15 +324,17 @@ class MujocoPlant(Plant):
             start, _ = robot.elastic_equilibrium(self._unstretched, initial_pose)
         else:
             start = np.array(initial_pose, dtype=float)
-        self.xml = build_mjcf(robot, start, self._unstretched, physics_dt=self.physics_dt,
+        self.xml = build_mjcf(robot, start, physics_dt=self.physics_dt,
                               damping_time=self.damping_time, tension_limit=self.tension_limit,
                               surface=surface)
         self.model = mujoco.MjModel.from_xml_string(self.xml)
+        # one free body: no constraint islands to discover
+        self.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_ISLAND)
         self.data = mujoco.MjData(self.model)
         self._body = self.model.body("platform").id
         self._platform_geom = self.model.geom("platform").id
         self.data.act[:] = 1.0 / self._unstretched
-        self._substeps_for: dict[float, int] = {}
+        self._plans: dict[float, tuple[float, list[tuple[int, float, float, float]]]] = {}
         self.time = 0.0
         self._pose = np.eye(4)
         mujoco.mj_forward(self.model, self.data)
@@ -323,7 +355,7 @@ class MujocoPlant(Plant):
         pose[:3, :3] = d.xmat[self._body].reshape(3, 3)
         pose[:3, 3] = d.xpos[self._body]
         self._pose = pose
-        self._tensions = -np.array(d.actuator_force, dtype=float) + 0.0  # no −0.0
+        self._tensions = -d.actuator_force + 0.0  # a copy, and no −0.0
 
     @property
     def pose(self) -> np.ndarray:
@@ -363,34 +395,92 @@ class MujocoPlant(Plant):
 
     # ------------------------------------------------------------------ stepping
 
-    def _substeps(self, dt: float) -> int:
-        n = self._substeps_for.get(dt)
-        if n is None:
+    def _plan(self, dt: float) -> tuple[float, list[tuple[int, float, float, float]]]:
+        """Physics step and chunks of a tick of ``dt``: ``(h, [(steps, duration, e, τ(1 − e))])``
+        with ``e = exp(−duration/τ_w)``; over a chunk 1/L0 moves linearly."""
+        plan = self._plans.get(dt)
+        if plan is None:
             n = max(1, int(math.ceil(dt / self.physics_dt - 1e-9)))
-            self._substeps_for[dt] = n
-        return n
+            h = dt / n
+            tw = self.winch_time_constant
+            per_chunk = n if tw == 0.0 else max(1, int(tw / (_CHUNKS_PER_TIME_CONSTANT * h)))
+            chunks = []
+            done = 0
+            while done < n:
+                k = min(per_chunk, n - done)
+                hc = k * h
+                e = math.exp(-hc / tw) if tw > 0.0 else 0.0
+                chunks.append((k, hc, e, tw * (1.0 - e)))
+                done += k
+            plan = (h, chunks)
+            self._plans[dt] = plan
+        return plan
 
     def step(self, cable_velocity: np.ndarray, dt: float) -> None:
         u = np.asarray(cable_velocity, dtype=float)
         self._last_command = u
-        n = self._substeps(dt)
-        h = dt / n
-        if self.model.opt.timestep != h:
-            self.model.opt.timestep = h
-        new = self._unstretched + u * dt
-        if np.any(new <= 0.0):
-            raise ModelError("MujocoPlant.step: the command pays in a whole cable "
-                             "(unstretched length ≤ 0)")
-        d = self.data
-        inv_old, inv_new = 1.0 / self._unstretched, 1.0 / new
-        d.act[:] = inv_old
-        d.ctrl[:] = (inv_new - inv_old) / dt
-        mujoco.mj_step(self.model, d, nstep=n)
-        d.act[:] = inv_new  # exact at the tick (removes round-off of the integration)
-        self._unstretched = new
+        h, chunks = self._plan(dt)
+        model, d = self.model, self.data
+        if model.opt.timestep != h:
+            model.opt.timestep = h
+        l0, v = self._unstretched, self._winch_velocity
+        inv0 = 1.0 / l0
+        for k, hc, e, lag in chunks:
+            # first-order winch velocity, exact over the chunk (τ_w = 0: e = 0, lag = 0)
+            dv = v - u
+            l1 = l0 + u * hc + dv * lag
+            v = u + dv * e
+            if l1.min() <= 0.0:
+                raise ModelError("MujocoPlant.step: the command pays in a whole cable "
+                                 "(unstretched length ≤ 0)")
+            inv1 = 1.0 / l1
+            d.act[:] = inv0  # exact at every chunk (removes round-off of the integration)
+            d.ctrl[:] = (inv1 - inv0) / hc
+            mujoco.mj_step(model, d, nstep=k)
+            l0, inv0 = l1, inv1
+        d.act[:] = inv0
+        self._unstretched, self._winch_velocity = l0, v
         self.time += dt
-        mujoco.mj_forward(self.model, d)
+        mujoco.mj_forward(model, d)
         self._read_state()
+
+    # ------------------------------------------------------------------ diagnostics
+
+    diagnostic_names = ("speed", "ang_speed", "swing", "swing_rot")
+    """Logged per tick: the platform's speed (m/s) and angular speed (rad/s); its *swing*, the
+    distance (m) and angle (rad) between the dynamic pose and the quasi-static one of the same
+    unstretched lengths, to first order ``K⁻¹ w`` with w the platform's net wrench (cables,
+    their damping and gravity, i.e. its inertial force) and K the stiffness
+    (:meth:`Cdpr.stiffness_matrix`, refreshed every ``_STIFFNESS_REFRESH`` s)."""
+
+    def net_wrench(self) -> np.ndarray:
+        """Net wrench on the platform (cables with their damping, and gravity), in F_p about
+        O_p (N, N·m), from MuJoCo's actuator forces: zero at rest."""
+        fa = self.data.qfrc_actuator
+        r = self._pose[:3, :3]
+        # free joint: translational generalised forces in F_w, rotational ones in F_p about O_p
+        weight = self._weight_w @ r  # Rᵀ m g
+        force = fa[0:3] @ r + weight
+        moment = fa[3:6] + self._com_skew @ weight
+        return np.concatenate([force, moment])
+
+    def swing(self) -> np.ndarray:
+        """First-order offset ``(δp, δθ)`` (m, rad, F_p) from the dynamic pose to the
+        quasi-static pose of the current unstretched lengths (see :attr:`diagnostic_names`)."""
+        if self._k_inv is None or self.time - self._k_time >= _STIFFNESS_REFRESH:
+            try:
+                k = self.robot.stiffness_matrix(self._pose, self._unstretched)
+                self._k_inv = np.linalg.inv(k)
+            except (np.linalg.LinAlgError, ModelError):
+                return np.full(6, np.nan)
+            self._k_time = self.time
+        return self._k_inv @ self.net_wrench()
+
+    def diagnostics(self) -> np.ndarray:
+        delta = self.swing()
+        qvel = self.data.qvel
+        return np.array([math.hypot(*qvel[0:3]), math.hypot(*qvel[3:6]),
+                         math.hypot(*delta[:3]), math.hypot(*delta[3:])])
 
     # ------------------------------------------------------------------ geometry
 
@@ -401,3 +491,67 @@ class MujocoPlant(Plant):
         dist = mujoco.mj_ray(self.model, self.data, np.asarray(origin, dtype=float),
                              np.asarray(direction, dtype=float), None, 1, self._body, geomid)
         return float(dist) if dist >= 0.0 else math.inf
+
+
+class MujocoGeometry(Surface):
+    """The surface as the MuJoCo plant's geometry sees it: rays are cast by MuJoCo.
+
+    ``ray_cast`` is ``mj_multiRay`` on the plant's model (static geometry only, the platform
+    excluded), one call per distinct ray origin; everything else (height, normals,
+    curvature, closest points — the ultrasonic cone uses the perpendicular foot only to aim one
+    of its rays) is the analytic surface's, which the geometry was generated from.
+
+    Args:
+        plant: the MuJoCo plant whose model holds the surface geometry.
+        analytic: the surface the geometry was generated from.
+    """
+
+    def __init__(self, plant: MujocoPlant, analytic: Surface) -> None:
+        self.plant = plant
+        self.analytic = analytic
+
+    def __repr__(self) -> str:
+        return f"MujocoGeometry({self.analytic!r})"
+
+    def _height(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        return self.analytic._height(x, y)
+
+    def _gradient(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        return self.analytic._gradient(x, y)
+
+    def _hessian(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        return self.analytic._hessian(x, y)
+
+    def _normal(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        return self.analytic._normal(x, y)
+
+    def _curvature(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        return self.analytic._curvature(x, y)
+
+    def _bounds_xy(self) -> tuple[float, float, float, float]:
+        return self.analytic._bounds_xy()
+
+    def _closest_points(self, q: np.ndarray) -> np.ndarray:
+        return self.analytic._closest_points(q)
+
+    def _ray_cast(self, o: np.ndarray, d: np.ndarray, max_range: float) -> np.ndarray:
+        n = o.shape[0]
+        out = np.full(n, np.inf)
+        if n == 0:
+            return out
+        model, data = self.plant.model, self.plant.data
+        body = self.plant._body
+        cutoff = float(max_range) if math.isfinite(max_range) else 1e10
+        # groups of consecutive rays that share their origin (a sensor's cone)
+        cuts = np.flatnonzero(np.any(o[1:] != o[:-1], axis=1)) + 1
+        starts = np.concatenate([[0], cuts])
+        ends = np.concatenate([cuts, [n]])
+        for a, b in zip(starts.tolist(), ends.tolist()):
+            k = b - a
+            dist = np.empty(k)
+            geomid = np.empty(k, dtype=np.int32)
+            vec = np.ascontiguousarray(d[a:b]).ravel()
+            mujoco.mj_multiRay(model, data, np.ascontiguousarray(o[a]), vec, None, 1, body,
+                               geomid, dist, None, k, cutoff)
+            out[a:b] = np.where(dist >= 0.0, dist, np.inf)
+        return out

@@ -1,0 +1,33 @@
+"""Rendering plus AprilTag detection: frames per second of wall time (target ≥ 30)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from cdprfollow.experiment import build_experiment
+from cdprfollow.scenario import load_scenario
+from cdprfollow.simulation import world_tag_poses
+
+TARGET_FPS = 30.0
+
+
+def run() -> list[dict]:
+    """One row: the rendered camera's frame rate on the default scene (4 tags in view)."""
+    exp = build_experiment(load_scenario("acrobot", ["camera.model=rendered"]))
+    cam, poses = exp.world.camera, world_tag_poses(exp.world)
+    cam.observe(poses)
+    times = []
+    for _ in range(5):
+        start = time.perf_counter()
+        for _ in range(20):
+            cam.observe(poses)
+        times.append((time.perf_counter() - start) / 20)
+    frame = float(np.median(times))
+    fps = 1.0 / frame
+    return [{
+        "name": "rendered camera: render + detect + pose (ratio = frames per second / 30)",
+        "median_us": frame * 1e6, "ref_median_us": 1e6 / TARGET_FPS, "ratio": fps / TARGET_FPS,
+        "target": f"≥ {TARGET_FPS:g} fps", "pass": fps >= TARGET_FPS,
+    }]
