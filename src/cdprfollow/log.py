@@ -126,7 +126,7 @@ class RunLog:
         if true_distances is not None:
             true_d = np.asarray(true_distances, dtype=float)
             dist_err = float(np.mean(true_d) - self.desired_distance)
-            incompat = plant.incompatibility
+            incompat = 0.0  # filled in by _derive, batched
         else:
             true_d = np.full(self.n_sensors, np.nan)
             dist_err = incompat = float("nan")
@@ -188,6 +188,12 @@ class RunLog:
         middle[:, tilt_col] = _tilts(rot, true_p, self._surface)
         l_col = 3 * n + 2 + 6 + 3 + 2 * m
         middle[:, l_col:l_col + m] = _lengths(rot, true_p, self._robot)
+        inc_col = l_col + 2 * m
+        sampled = np.isfinite(middle[:, inc_col])
+        if sampled.any():
+            u_col = 3 * n + 2 + 6 + 3
+            middle[sampled, inc_col] = _incompatibility(
+                rot[sampled], true_p[sampled], middle[sampled, u_col:u_col + m], self._robot)
         block = np.hstack([raw[:, :2], true_p, _quaternions(true_r), cam_p, _quaternions(cam_r),
                            middle, vis_tu, raw[:, i + 9:]])
         self._blocks.append(block)
@@ -279,6 +285,20 @@ def _lengths(rotations: np.ndarray, positions: np.ndarray, robot: Any) -> np.nda
     """True geometric cable lengths (k, m) of k poses (batched inverse kinematics)."""
     anchors_w = np.einsum("kij,mj->kmi", rotations, robot.anchors) + positions[:, None, :]
     return np.linalg.norm(anchors_w - robot.exit_points[None], axis=2)
+
+
+def _incompatibility(rotations: np.ndarray, positions: np.ndarray, commands: np.ndarray,
+                     robot: Any) -> np.ndarray:
+    """Norm of each command's part outside the range of the true A at its pose, (k,) m/s
+    (batched: A of eq. 14 for k poses, one stacked QR)."""
+    anchors_w = np.einsum("kij,mj->kmi", rotations, robot.anchors) + positions[:, None, :]
+    d = anchors_w - robot.exit_points[None]
+    u_w = d / np.linalg.norm(d, axis=2, keepdims=True)
+    u_p = np.einsum("kji,kmj->kmi", rotations, u_w)          # Rᵀ u, in F_p
+    a = np.concatenate([u_p, np.cross(robot.anchors[None], u_p)], axis=2)
+    q, _ = np.linalg.qr(a)
+    proj = np.einsum("kmi,km->ki", q, commands)
+    return np.linalg.norm(commands - np.einsum("kmi,ki->km", q, proj), axis=1)
 
 
 def _tilt(pose: np.ndarray, surface: Any) -> float:
