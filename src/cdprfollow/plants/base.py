@@ -61,3 +61,32 @@ class Plant(ABC):
     @abstractmethod
     def step(self, cable_velocity: np.ndarray, dt: float) -> None:
         """Apply cable velocities (m/s, shape (m,)) for ``dt`` seconds."""
+
+
+class WinchPlant(Plant):
+    """A plant whose winches pay out unstretched cable (the elastic and dynamic plants).
+
+    Subclasses keep the state in ``_pose``, ``_tensions`` and ``_unstretched``; the winch
+    encoders read the unstretched lengths.
+    """
+
+    _pose: np.ndarray
+    _tensions: np.ndarray
+    _unstretched: np.ndarray
+
+    @property
+    def pose(self) -> np.ndarray:
+        return self._pose
+
+    @property
+    def tensions(self) -> np.ndarray:
+        return self._tensions
+
+    @property
+    def winch_lengths(self) -> np.ndarray:
+        return self._unstretched
+
+    @property
+    def unstretched_lengths(self) -> np.ndarray:
+        """True unstretched cable lengths L0 (m), shape (m,)."""
+        return self._unstretched

@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 
 from cdprfollow.cdpr import Cdpr
-from cdprfollow.plants.base import Plant
+from cdprfollow.plants.base import WinchPlant
 
 
-class ElasticPlant(Plant):
+class ElasticPlant(WinchPlant):
     """Unstretched lengths integrate the command; the pose is the elastic equilibrium.
 
     The winches are velocity-controlled: ``L̇0 = l̇_cmd``. At each step the platform is at the
@@ -40,23 +40,6 @@ class ElasticPlant(Plant):
         if length_offsets is not None:
             self._unstretched = self._unstretched + np.asarray(length_offsets, dtype=float)
         self._pose, self._tensions = robot.elastic_equilibrium(self._unstretched, initial_pose)
-
-    @property
-    def pose(self) -> np.ndarray:
-        return self._pose
-
-    @property
-    def tensions(self) -> np.ndarray:
-        return self._tensions
-
-    @property
-    def winch_lengths(self) -> np.ndarray:
-        return self._unstretched
-
-    @property
-    def unstretched_lengths(self) -> np.ndarray:
-        """True unstretched cable lengths L0 (m), shape (m,)."""
-        return self._unstretched
 
     def step(self, cable_velocity: np.ndarray, dt: float) -> None:
         u = np.asarray(cable_velocity, dtype=float)

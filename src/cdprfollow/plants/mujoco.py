@@ -75,7 +75,7 @@ import numpy as np
 
 from cdprfollow.cdpr import Cdpr
 from cdprfollow.errors import ModelError
-from cdprfollow.plants.base import Plant
+from cdprfollow.plants.base import WinchPlant
 from cdprfollow.surfaces import Composite, CylinderPatch, Plane, Surface
 
 try:  # optional dependency: `pip install cdpr-follow[mujoco]`
@@ -261,7 +261,7 @@ def build_mjcf(robot: Cdpr, pose: np.ndarray, *, physics_dt: float,
 """
 
 
-class MujocoPlant(Plant):
+class MujocoPlant(WinchPlant):
     """A CDPR simulated with dynamics: platform mass and inertia, elastic cables, swing.
 
     Same interface as :class:`~cdprfollow.plants.elastic.ElasticPlant`: the winches are
@@ -358,22 +358,9 @@ class MujocoPlant(Plant):
         self._tensions = -d.actuator_force + 0.0  # a copy, and no −0.0
 
     @property
-    def pose(self) -> np.ndarray:
-        return self._pose
-
-    @property
     def tensions(self) -> np.ndarray:
         """True cable tensions (N): the elastic and damping pull, ≥ 0."""
         return self._tensions
-
-    @property
-    def winch_lengths(self) -> np.ndarray:
-        return self._unstretched
-
-    @property
-    def unstretched_lengths(self) -> np.ndarray:
-        """True unstretched cable lengths L0 (m), shape (m,)."""
-        return self._unstretched
 
     @property
     def cable_lengths(self) -> np.ndarray:
