@@ -111,3 +111,45 @@ def test_plans_from_the_measured_tags(settled) -> None:
     true_goal = exp.world.tag_poses["target"][:3, 3] + 0.2 * exp.world.tag_poses["target"][:3, 2]
     assert np.linalg.norm(goal - true_goal) > 1e-4  # the camera's biases are in the plan
     assert np.linalg.norm(goal - true_goal) < 0.3
+
+
+def test_nan_never_reaches_the_command(settled) -> None:
+    """A NaN platform pose is ignored (held: waiting), a NaN distance keeps the last reading,
+    and the command stays finite and within the acceleration limit."""
+    import copy
+
+    exp, meas = settled
+    twin = copy.deepcopy(exp.controller)
+    previous = twin._previous.copy()
+    bad_tags = dict(meas.tags)
+    bad_tags["mp"] = np.full((4, 4), np.nan)
+    out = twin.update(Measurements(time=meas.time, distances=meas.distances, tags=bad_tags))
+    assert np.isfinite(out.cable_velocity).all()
+    cfg = twin.config
+    assert np.abs(out.cable_velocity - previous).max() <= cfg.max_cable_acceleration * cfg.period + 1e-12
+    d = meas.distances.copy()
+    d[1] = np.nan
+    out = twin.update(Measurements(time=meas.time, distances=d, tags=meas.tags))
+    assert np.isfinite(out.cable_velocity).all()
+    assert np.isfinite(out.e1).all()  # sensor 2's last reading is held
+
+
+def test_a_failing_law_brakes_instead_of_raising(settled, monkeypatch) -> None:
+    import copy
+
+    from cdprfollow import control as control_module
+    from cdprfollow.errors import ConvergenceError
+
+    exp, meas = settled
+    twin = copy.deepcopy(exp.controller)
+    twin._previous = np.full(8, 0.02)
+
+    def broken(*args, **kwargs):
+        raise ConvergenceError("the SVD did not converge")
+
+    monkeypatch.setattr(control_module, "gpm_velocity", broken)
+    out = twin.update(meas)
+    assert out.phase == "fault"
+    cfg = twin.config
+    step = cfg.max_cable_acceleration * cfg.period
+    np.testing.assert_allclose(np.abs(out.cable_velocity), max(0.02 - step, 0.0), atol=1e-12)

@@ -30,11 +30,11 @@ from scipy.linalg.lapack import dgesvd as _dgesvd
 
 from cdprfollow import baselines, control, spatial
 from cdprfollow.cdpr import Cdpr
-from cdprfollow.errors import ConvergenceError, ModelError
+from cdprfollow.errors import CdprFollowError, ConvergenceError, ModelError
 from cdprfollow.tasks import DistanceTask, PoseTask
 from cdprfollow.trajectory import StraightLineTrajectory, Waypoint, target_pose_from_tag
 
-Phase = Literal["waiting", "hold", "path", "arrived"]
+Phase = Literal["waiting", "hold", "path", "arrived", "fault"]
 
 LAWS = ("gpm", "gpm-classic", "pbvs", "ivw", "gpm-full")
 """The fusion laws :class:`ControllerConfig` accepts (``ControllerConfig.law``)."""
@@ -247,13 +247,30 @@ class SurfaceFollowingController:
     def update(self, measurements: Measurements) -> ControlOutput:
         """Compute the cable velocities (m/s) for one control tick.
 
-        Until the first distance readings, platform pose and target tag have arrived, the
-        command is zero (phase ``"waiting"``).
+        Until the first distance readings and platform pose have arrived, the command is
+        zero (phase ``"waiting"``). A tag pose with NaN/inf is ignored (as if not seen), a
+        distance with NaN keeps the sensor's last reading; if the law fails numerically the
+        command is brought to zero within the acceleration limit (phase ``"fault"``) — NaN or
+        inf never reaches the cable command.
         """
-        cfg = self.config
         t = float(measurements.time)
         distances = self._hold_distances(measurements.distances)
-        tags = measurements.tags
+        # a tag pose with NaN/inf anywhere is treated as not seen
+        tags = {name: pose for name, pose in measurements.tags.items()
+                if np.isfinite(pose).all()}
+        try:
+            return self._update(t, distances, tags, measurements)
+        except CdprFollowError:
+            # A numerical failure (a singular model, a solver that did not converge) must not
+            # stop the loop with a jump of the command: brake, within the acceleration limit.
+            m = self.robot.exit_points.shape[0]
+            n = self.sensor_positions.shape[0]
+            return self._finish(np.zeros(m), "fault", np.full(n, np.nan), np.full(6, np.nan),
+                                None, None)
+
+    def _update(self, t: float, distances: np.ndarray, tags: Mapping[str, np.ndarray],
+                measurements: Measurements) -> ControlOutput:
+        cfg = self.config
         n, m = self.sensor_positions.shape[0], self.robot.exit_points.shape[0]
         if "mp" not in tags or not np.all(np.isfinite(distances)):
             return self._finish(np.zeros(m), "waiting", np.full(n, np.nan), np.full(6, np.nan),

@@ -2,7 +2,8 @@
 
 One row per control tick. Columns (SI units; poses as position + unit quaternion w, x, y, z):
 
-* ``t`` (s), ``phase`` (0 waiting, 1 hold above the start, 2 on the path, 3 path ended);
+* ``t`` (s), ``phase`` (0 waiting, 1 hold above the start, 2 on the path, 3 path ended, 4 fault:
+  braking after a numerical failure of the law);
 * ``true_*``: true platform pose ʷT_p; ``cam_*``: the camera's estimate of it (NaN before
   the first frame);
 * ``s_i``: distance readings as the controller holds them (m); ``strue_i``: what each beam
@@ -40,7 +41,7 @@ if TYPE_CHECKING:
     from cdprfollow.controller import ControlOutput, Measurements
     from cdprfollow.simulation import World
 
-PHASES = {"waiting": 0, "hold": 1, "path": 2, "arrived": 3}
+PHASES = {"waiting": 0, "hold": 1, "path": 2, "arrived": 3, "fault": 4}
 
 _POSE = ["x", "y", "z", "qw", "qx", "qy", "qz"]
 _FLIP_COLUMNS = np.array([1.0, -1.0, -1.0])
