@@ -33,7 +33,7 @@ from cdprfollow.report import outcome_checks, write_report
 from cdprfollow.scenario import Scenario
 from cdprfollow.sensors.camera import CameraSpec, StatisticalCamera, TagSpec, look_at
 from cdprfollow.sensors.distance import DistanceSensorArray, DistanceSensorSpec
-from cdprfollow.simulation import Rates, World, simulate
+from cdprfollow.simulation import Camera, Rates, World, simulate
 from cdprfollow.surfaces import Plane, Surface, fuselage_scene
 
 LEVEL = np.diag([1.0, -1.0, -1.0])
@@ -111,7 +111,7 @@ def controller_config(s: Scenario) -> ControllerConfig:
 
 
 def build_camera(s: Scenario, spec: CameraSpec, surface: Surface,
-                 rng: np.random.Generator) -> StatisticalCamera | Any:
+                 rng: np.random.Generator) -> Camera:
     """The camera of ``camera.model``: the statistical model, or rendered frames with a real
     AprilTag detector (:mod:`cdprfollow.sensors.rendered`, needs OpenCV)."""
     tags = [TagSpec("start", s.tags.start.size), TagSpec("target", s.tags.target.size),
