@@ -27,6 +27,17 @@ def _events(ax: Any, metrics: dict[str, Any], path_start: float) -> None:
                 color="tab:red")
 
 
+def _finish_time_axes(ax: Any, metrics: dict[str, Any], path_start: float, ylabel: str,
+                      title: str, legend_size: int = 8) -> None:
+    """Events, labels, title, legend and grid of a time-series figure."""
+    _events(ax, metrics, path_start)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(fontsize=legend_size)
+    ax.grid(alpha=0.3)
+
+
 def _save(fig: Any, path: Path) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -61,12 +72,8 @@ def fig7a_vision_position(log: RunLog, metrics: dict[str, Any], path_start: floa
     fig, ax = plt.subplots(figsize=(7, 3.6))
     for k, c in zip("xyz", ("tab:blue", "tab:orange", "tab:green")):
         ax.plot(t, log[f"vis_{k}"] * 1e3, color=c, lw=1.1, label=f"${{}}^t{k}_p$ (camera)")
-    _events(ax, metrics, path_start)
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("position in $F_t$ (mm)")
-    ax.set_title("Fig. 7a — platform position in the target frame, camera estimate")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
+    _finish_time_axes(ax, metrics, path_start, "position in $F_t$ (mm)",
+                      "Fig. 7a — platform position in the target frame, camera estimate", 8)
     return _save(fig, out)
 
 
@@ -78,12 +85,8 @@ def fig7b_vision_rotation(log: RunLog, metrics: dict[str, Any], path_start: floa
     for k, c in zip("xyz", ("tab:blue", "tab:orange", "tab:green")):
         ax.plot(t, np.degrees(log[f"vis_tu{k}"]), color=c, lw=1.1, label=f"$\\theta u_{k}$")
     ax.axhline(0, color="k", lw=0.6)
-    _events(ax, metrics, path_start)
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("θu (deg)")
-    ax.set_title("Fig. 7b — platform rotation (axis-angle) in the target frame, camera")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
+    _finish_time_axes(ax, metrics, path_start, "θu (deg)",
+                      "Fig. 7b — platform rotation (axis-angle) in the target frame, camera", 8)
     return _save(fig, out)
 
 
