@@ -3,7 +3,8 @@
 ``cdpr-follow run [SCENARIO] --out DIR`` runs the paper's experiment (or any scenario) and
 writes its log, metrics, figures and report; ``cdpr-follow scenarios`` lists the built-in
 scenarios (``--doc`` prints the reference of every scenario field);
-``cdpr-follow compare`` runs several fusion laws on the same seeds
+``cdpr-follow replay LOG --out DIR`` feeds a log's measurements through a controller
+(:mod:`cdprfollow.replay`); ``cdpr-follow compare`` runs several fusion laws on the same seeds
 (:mod:`cdprfollow.compare`); ``cdpr-follow sweep`` runs a Monte Carlo grid, locally or on a
 Dask cluster, resumable (:mod:`cdprfollow.sweep`).
 """
@@ -16,7 +17,7 @@ import sys
 from pathlib import Path
 
 from cdprfollow import __version__
-from cdprfollow.errors import CdprFollowError
+from cdprfollow.errors import CdprFollowError, RunInterrupted
 
 EXIT_USAGE = 2
 
@@ -35,9 +36,21 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
         video = check_path(out / args.video)  # an absolute FILE stays as given
         print(f"video: rendering with MUJOCO_GL={select_gl()}")  # before mujoco is imported
+    live = None
+    if getattr(args, "live", False):
+        from cdprfollow.live import LiveView
+
+        live = LiveView(port=args.live_port, speed=args.live_speed)
+        print(f"live: Foxglove WebSocket on {live.start()} (Foxglove: Open connection → "
+              f"Foxglove WebSocket), {args.live_speed:g}× real time", flush=True)
     print(f"running {scenario.name} (seed {scenario.simulation.seed}, "
           f"{scenario.simulation.duration:g} s simulated) ...", flush=True)
-    result = run_experiment(scenario, out, force=True, make_figures=not args.no_figures)
+    try:
+        result = run_experiment(scenario, out, force=True, make_figures=not args.no_figures,
+                                live=live)
+    finally:
+        if live is not None:
+            live.close()
     m = result.metrics
     print(f"done in {m['wall_time_s']:.2f} s ({m['real_time_factor']:.0f}× real time)")
     print(f"  settling time        {m['settling_time_s']:.2f} s   (paper 3.4 s)")
@@ -56,6 +69,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if "swing_max_mm" in m:
         print(f"  swing                {m['swing_max_mm']:.3f} mm max, {m['swing_rms_mm']:.3f} mm "
               f"RMS on the path (physics at {m['physics_rate_hz']:.0f} Hz)")
+    if m["fault_events"]:
+        kinds = ", ".join(f"{k} ×{v}" for k, v in m["fault_event_kinds"].items())
+        print(f"  fault events         {m['fault_events']} ({kinds}), see {out / 'events.csv'}")
+        print(f"    first: {m['first_fault_event']}")
+    else:
+        print("  fault events         none")
+    if m["preflight_feasible"] is False:
+        print(f"  pre-flight refused the path: {m['preflight']}")
     failed = [c for c in outcome_checks(m, scenario.task.settling_time) if not c.passed]
     if failed:
         print("  checks failed: " + ", ".join(c.name for c in failed))
@@ -65,10 +86,40 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"report: {out / 'report.html'}  (also {out / 'report.md'})")
     else:
         print(f"metrics: {out / 'metrics.json'}")
+    from cdprfollow.foxglove_log import mcap_note
+
+    print(mcap_note(out))
     if video is not None:
         from cdprfollow.video import render_run
 
         print(f"video: {render_run(result, video)}")
+    return 0
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from cdprfollow.replay import parse_pose, run_replay
+
+    tags = {}
+    if args.start_tag is not None:
+        tags["start"] = parse_pose(args.start_tag, "--start-tag")
+    if args.target_tag is not None:
+        tags["target"] = parse_pose(args.target_tag, "--target-tag")
+    out = Path(args.out)
+    res = run_replay(args.log, out, scenario=args.scenario, overrides=args.set or (),
+                     hold=args.hold, period=args.period, tag_poses=tags, force=args.force,
+                     make_figures=not args.no_figures)
+    sm = res.summary
+    print(f"replayed {sm['ticks']} ticks ({sm['duration_s']:.1f} s) of {sm['log']} through "
+          f"the {sm['law']} controller (λ1 = {sm['lambda1']:.3f} 1/s, r_λ = "
+          f"{sm['gain_ratio']:g}{'; ' + ' '.join(sm['overrides']) if sm['overrides'] else ''})")
+    if sm["recorded_commands"] and sm["max_abs_difference_m_s"] is not None:
+        print(f"  against the recorded commands: max |Δl̇| "
+              f"{sm['max_abs_difference_m_s'] * 1e3:.3g} mm/s, RMS "
+              f"{sm['rms_difference_m_s'] * 1e3:.3g} mm/s")
+    for note in sm["notes"]:
+        print(f"  note: {note}")
+    print(f"commands: {out / 'commands.csv'}"
+          + (f"  report: {out / 'replay.html'}" if not args.no_figures else ""))
     return 0
 
 
@@ -158,6 +209,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_ros2(args: argparse.Namespace) -> int:
+    from cdprfollow.ros2.cli import main as ros2_main  # never imports rclpy before it is needed
+
+    return ros2_main(args.ros2_args)
+
+
 def _add_parallel_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", type=int, default=5, metavar="N",
                    help="number of seeds per point (default: 5)")
@@ -201,7 +258,44 @@ def build_parser() -> argparse.ArgumentParser:
                      help="render the run with MuJoCo's offscreen renderer (EGL or OSMesa "
                           "without a screen) to FILE in the output directory, .gif or .mp4 "
                           "(default run.gif); needs the mujoco extra")
+    run.add_argument("--live", action="store_true",
+                     help="serve the run on a local Foxglove WebSocket (127.0.0.1 only) while "
+                          "it simulates, paced to real time; needs the foxglove extra")
+    run.add_argument("--live-port", type=int, default=8765, metavar="PORT",
+                     help="port of the live server (default 8765, Foxglove's; 0: any free)")
+    run.add_argument("--live-speed", type=float, default=1.0, metavar="X",
+                     help="live pacing: simulated seconds per second (default 1)")
     run.set_defaults(func=_cmd_run)
+
+    rp = sub.add_parser("replay", help="feed a log's measurements through a controller",
+                        description="Feed the measurements recorded in a log (a run's log.csv "
+                                    "or directory, or a robot's CSV in the format of "
+                                    "docs/replay.md) through the controller with the "
+                                    "scenario's settings and the --set overrides; write "
+                                    "commands.csv, figures against the recorded commands, "
+                                    "replay.html/.md and replay.json.")
+    rp.add_argument("log", metavar="LOG", help="log CSV, or a run directory holding log.csv")
+    rp.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    rp.add_argument("--scenario", default=None, metavar="SCENARIO",
+                    help="built-in scenario or TOML file giving the robot and the settings "
+                         "(default: the run's scenario.json beside the log, else acrobot)")
+    rp.add_argument("--set", action="append", metavar="KEY=VALUE",
+                    help="override a scenario field, e.g. --set task.gain_ratio=0.5 "
+                         "(repeatable)")
+    rp.add_argument("--hold", action="store_true",
+                    help="hold missing (empty or NaN) measurements from earlier rows")
+    rp.add_argument("--period", type=float, default=None, metavar="DT",
+                    help="resample the rows to controller ticks every DT seconds (implies "
+                         "--hold)")
+    rp.add_argument("--start-tag", default=None, metavar="X,Y,Z,QW,QX,QY,QZ",
+                    help="pose of the start tag in F_w, for a log without meas_start_* columns")
+    rp.add_argument("--target-tag", default=None, metavar="X,Y,Z,QW,QX,QY,QZ",
+                    help="pose of the target tag in F_w, for a log without meas_target_*")
+    rp.add_argument("--force", action="store_true",
+                    help="overwrite an output directory that already holds a replay")
+    rp.add_argument("--no-figures", action="store_true",
+                    help="write commands.csv and replay.json only")
+    rp.set_defaults(func=_cmd_replay)
 
     sc = sub.add_parser("scenarios", help="list the built-in scenarios",
                         description="List the built-in scenarios.")
@@ -257,18 +351,34 @@ def build_parser() -> argparse.ArgumentParser:
     ca.add_argument("--set", action="append", metavar="KEY=VALUE",
                     help="override a scenario field (e.g. camera.error_scale=2)")
     ca.set_defaults(func=_cmd_camera_accuracy)
+
+    r2 = sub.add_parser("ros2", add_help=False,
+                        help="run the ROS 2 controller node or simulated robot node (extra "
+                             "ros2; see docs/ros2.md)",
+                        description="cdpr-follow ros2 {controller,sim,lifecycle} ... "
+                                    "[--ros-args ...]")
+    r2.add_argument("ros2_args", nargs=argparse.REMAINDER)
+    r2.set_defaults(func=_cmd_ros2)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``cdpr-follow`` console script."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["ros2"]:  # its own parser (cdprfollow.ros2.cli); --ros-args go to ROS
+        args = argparse.Namespace(command="ros2", func=_cmd_ros2, ros2_args=argv[1:])
+    else:
+        args = parser.parse_args(argv)
     if not getattr(args, "command", None):
         parser.print_help()
         return EXIT_USAGE
     try:
         return int(args.func(args))
+    except RunInterrupted as exc:
+        print(f"cdpr-follow: {exc}; the log written so far and a metrics.json marked "
+              f"\"interrupted\" are kept", file=sys.stderr)
+        return 128 + exc.signal_number
     except CdprFollowError as exc:
         print(f"cdpr-follow: error: {exc}", file=sys.stderr)
         return EXIT_USAGE

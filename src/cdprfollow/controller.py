@@ -17,10 +17,22 @@ Per tick (:meth:`SurfaceFollowingController.update`):
    tensions, a third-priority task regulating the internal tensions (ker Âᵀ) through the
    recursive stack of tasks;
 6. saturation of the cable velocities and of their rate of change.
+
+Around the law, the controller watches its inputs (:mod:`cdprfollow.monitoring`): distance
+readings are accepted or rejected (no echo, spike, stuck, inconsistent) and a sensor is used
+only while its last accepted reading is fresh; the platform-tag estimate is held for at most
+``monitor.max_camera_age``. With one sensor lost the path pauses, the distance is kept on the
+remaining sensors and the orientation is held (phase ``"degraded"``); with fewer than two
+sensors, a stale camera, a refused pre-flight or a numerical failure the command is braked to
+zero within the acceleration limit (phase ``"fault"``). A path interrupted this way is planned
+again from where the platform is when the inputs come back. Every such decision is a
+:class:`~cdprfollow.monitoring.FaultEvent` (``ControlOutput.events``, :attr:`events`).
+See docs/faults.md.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Literal, Mapping
 
@@ -31,10 +43,12 @@ from scipy.linalg.lapack import dgesvd as _dgesvd
 from cdprfollow import baselines, control, spatial
 from cdprfollow.cdpr import Cdpr
 from cdprfollow.errors import CdprFollowError, ConvergenceError, ModelError
+from cdprfollow.monitoring import DistanceMonitor, FaultEvent, HeldInput, MonitorConfig
+from cdprfollow.preflight import PreflightResult, check_line
 from cdprfollow.tasks import DistanceTask, PoseTask
 from cdprfollow.trajectory import StraightLineTrajectory, Waypoint, target_pose_from_tag
 
-Phase = Literal["waiting", "hold", "path", "arrived", "fault"]
+Phase = Literal["waiting", "hold", "path", "arrived", "degraded", "fault"]
 
 LAWS = ("gpm", "gpm-classic", "pbvs", "ivw", "gpm-full")
 """The fusion laws :class:`ControllerConfig` accepts (``ControllerConfig.law``)."""
@@ -74,6 +88,19 @@ class ControllerConfig:
             recomputed.
         arrival_tolerance: distance (m) of the camera-estimated position to the goal below
             which the controller reports "arrived" once the path has ended.
+        monitor: thresholds of the input checks and of the input ages.
+        preflight: check the planned line for tension feasibility before moving
+            (:mod:`cdprfollow.preflight`); an infeasible line is refused (phase ``"fault"``).
+        preflight_position_margin: the line is also checked displaced by ± this (m) along
+            each axis: the camera's position error.
+        preflight_spacing: largest distance between checked waypoints (m).
+        tension_margin: required margin to the tension limits in the pre-flight check (N).
+        slack_tension: a measured tension below this (N) is a slack cable; the path pauses.
+        start_tolerance: the path starts only when every distance error is within this (m)
+            and the platform is within it horizontally of the hold pose (the start is
+            consistent with the measurements).
+        start_timeout: how long (s) after ``path_start_time`` an inconsistent start is
+            waited for before the path is refused.
     """
 
     desired_distance: float = 0.2
@@ -96,14 +123,27 @@ class ControllerConfig:
     tension_update_period: float = 0.5
     tension_target_period: float = 2.0
     arrival_tolerance: float = 0.01
+    monitor: MonitorConfig = field(default_factory=MonitorConfig)
+    preflight: bool = True
+    preflight_position_margin: float = 0.05
+    preflight_spacing: float = 0.1
+    tension_margin: float = 2.0
+    slack_tension: float = 0.5
+    start_tolerance: float = 0.02
+    start_timeout: float = 10.0
 
     def __post_init__(self) -> None:
         for name in ("desired_distance", "lambda1", "gain_ratio", "rtol", "max_cable_velocity",
                      "max_cable_acceleration", "period", "v_max", "a_max", "waypoint_period",
-                     "tension_gain"):
+                     "tension_gain", "preflight_spacing", "start_tolerance", "start_timeout"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ModelError(f"ControllerConfig.{name}: expected a finite value > 0, "
+                                 f"got {value!r}")
+        for name in ("preflight_position_margin", "tension_margin", "slack_tension"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise ModelError(f"ControllerConfig.{name}: expected a finite value ≥ 0, "
                                  f"got {value!r}")
         if self.law not in LAWS:
             raise ModelError(f"ControllerConfig.law: expected one of "
@@ -122,6 +162,10 @@ class Measurements:
         tensions: measured cable tensions (N), shape (m,), or None without tension sensing.
         cable_lengths: winch encoder readings (unstretched cable lengths, m), shape (m,), or
             None; used only by the tension task's cable model.
+        distance_stamps: when each distance was measured (s, controller clock), shape (n,);
+            None: now. A stamp not newer than the previous one means "no new sample"; the
+            stuck-sensor check needs stamps.
+        tag_stamps: when each tag pose was measured (s), by name; a tag missing here: now.
     """
 
     time: float
@@ -129,11 +173,28 @@ class Measurements:
     tags: Mapping[str, np.ndarray] = field(default_factory=dict)
     tensions: np.ndarray | None = None
     cable_lengths: np.ndarray | None = None
+    distance_stamps: np.ndarray | None = None
+    tag_stamps: Mapping[str, float] | None = None
 
 
 @dataclass(frozen=True)
 class ControlOutput:
-    """One tick's command and the quantities behind it (for logs and figures)."""
+    """One tick's command and the quantities behind it (for logs and figures).
+
+    Attributes:
+        cable_velocity: the command l̇ (m/s), shape (m,); always finite.
+        phase: ``waiting``, ``hold``, ``path``, ``arrived``, ``degraded`` or ``fault``.
+        e1: distance errors (m), NaN for a sensor not in use.
+        e2: pose error (m, rad).
+        waypoint: the current waypoint, if any.
+        platform_pose: ʷT̂_p from the camera, if any.
+        saturation: uniform scale applied by the velocity saturation (1: none).
+        e3: internal-tension error (N), when the tension task runs.
+        rate_limited: the acceleration limit scaled this command.
+        sensors_in_use: mask of the distance sensors the law used.
+        camera_age: age of the platform-tag estimate (s).
+        events: the fault events of this tick.
+    """
 
     cable_velocity: np.ndarray
     phase: Phase
@@ -143,6 +204,15 @@ class ControlOutput:
     platform_pose: np.ndarray | None
     saturation: float
     e3: np.ndarray | None = None
+    rate_limited: bool = False
+    sensors_in_use: np.ndarray | None = None
+    camera_age: float = math.inf
+    events: tuple[FaultEvent, ...] = ()
+
+
+def _cables(mask: np.ndarray) -> str:
+    """1-based cable indices of a mask, as ``"2, 7"``."""
+    return ", ".join(str(i + 1) for i in np.flatnonzero(mask))
 
 
 class SurfaceFollowingController:
@@ -173,10 +243,11 @@ class SurfaceFollowingController:
         self.reset()
 
     def reset(self) -> None:
-        """Forget every held measurement, the plan and the previous command."""
+        """Forget every held measurement, the plan, the events and the previous command."""
         m = self.robot.exit_points.shape[0]
         self._previous = np.zeros(m)
-        self._distances = np.full(self.sensor_positions.shape[0], np.nan)
+        self.monitor = DistanceMonitor(self.sensor_positions, self.config.monitor)
+        self._tags: dict[str, HeldInput] = {}
         self._tension_target: np.ndarray | None = None
         self._tension_target_time = -np.inf
         self._tension_model: tuple[np.ndarray, np.ndarray] | None = None
@@ -184,7 +255,36 @@ class SurfaceFollowingController:
         self._fk_pose: np.ndarray | None = None
         self._hold_pose: np.ndarray | None = None
         self._goal_pose: np.ndarray | None = None
+        self._degraded_pose: np.ndarray | None = None
+        self._last_pose: np.ndarray | None = None
+        self._interrupted = False
+        self._refused: str | None = None
+        self._conditions: set[str] = set()
+        self._tick_events: list[FaultEvent] = []
+        self.events: list[FaultEvent] = []
+        """Every fault event since the last reset, in order."""
+        self.preflight_result: PreflightResult | None = None
+        """The last pre-flight check of a planned line, if any."""
         self.trajectory: StraightLineTrajectory | None = None
+
+    # -- events --------------------------------------------------------------------------------
+
+    def _event(self, t: float, source: str, kind: str, message: str) -> None:
+        event = FaultEvent(t, source, kind, message)
+        self._tick_events.append(event)
+        self.events.append(event)
+
+    def _condition(self, t: float, key: str, active: bool, source: str, kind: str,
+                   message: str, cleared_kind: str | None = None,
+                   cleared_message: str = "") -> None:
+        """Edge-triggered event: one when ``key`` becomes active, one when it clears."""
+        if active and key not in self._conditions:
+            self._conditions.add(key)
+            self._event(t, source, kind, message)
+        elif not active and key in self._conditions:
+            self._conditions.discard(key)
+            if cleared_kind is not None:
+                self._event(t, source, cleared_kind, cleared_message)
 
     # -- measurements --------------------------------------------------------------------------
 
@@ -192,24 +292,61 @@ class SurfaceFollowingController:
         """ʷT̂_p from the platform tag's estimate, through the nominal mounting."""
         return np.asarray(tag_pose, dtype=float) @ self._tag_mounting_inv
 
-    def _hold_distances(self, distances: np.ndarray) -> np.ndarray:
-        d = np.asarray(distances, dtype=float)
-        if d.shape != self._distances.shape:
-            raise ModelError(f"Measurements.distances: expected shape {self._distances.shape}, "
-                             f"got {d.shape}")
-        ok = np.isfinite(d)
-        self._distances = np.where(ok, d, self._distances)
-        return self._distances
+    def _ingest(self, t: float, meas: Measurements) -> tuple[np.ndarray, np.ndarray]:
+        """Pass the distances through the monitor and hold the tag poses with their stamps."""
+        n = self.sensor_positions.shape[0]
+        d = np.asarray(meas.distances, dtype=float)
+        if d.shape != (n,):
+            raise ModelError(f"Measurements.distances: expected shape {(n,)}, got {d.shape}")
+        if meas.distance_stamps is None:
+            stamps = np.full(n, t)
+            check_stuck = False
+        else:
+            stamps = np.asarray(meas.distance_stamps, dtype=float)
+            if stamps.shape != (n,):
+                raise ModelError(f"Measurements.distance_stamps: expected shape {(n,)}, "
+                                 f"got {stamps.shape}")
+            stamps = np.where(np.isfinite(stamps) & (stamps <= t + 1e-9), stamps, -np.inf)
+            check_stuck = True
+        values, usable, events = self.monitor.update(t, d, stamps, check_stuck=check_stuck)
+        self._tick_events.extend(events)
+        self.events.extend(events)
+        tag_stamps = meas.tag_stamps or {}
+        max_age = self.config.monitor.max_camera_age
+        for name, pose in meas.tags.items():
+            pose = np.asarray(pose, dtype=float)
+            stamp = float(tag_stamps.get(name, t))
+            if pose.shape != (4, 4) or not np.isfinite(pose).all() or not math.isfinite(stamp):
+                self._condition(t, f"bad {name}", True, f"camera {name}", "bad_input",
+                                f"camera {name}: a pose with NaN/inf or of the wrong shape "
+                                f"was ignored")
+                continue
+            self._conditions.discard(f"bad {name}")
+            held = self._tags.setdefault(name, HeldInput())
+            late = t - stamp > max_age
+            self._condition(t, f"late {name}", late, f"camera {name}", "late",
+                            f"camera {name}: a frame {t - stamp:.2f} s old arrived (more than "
+                            f"{max_age:g} s); ignored")
+            if not late:
+                held.offer(pose, stamp)
+        return values, usable
+
+    def _held_tags(self) -> dict[str, np.ndarray]:
+        return {name: h.value for name, h in self._tags.items() if h.value is not None}
 
     # -- planning ------------------------------------------------------------------------------
 
-    def _plan(self, t: float, platform_pose: np.ndarray, tags: Mapping[str, np.ndarray]) -> None:
+    def _plan(self, t: float, platform_pose: np.ndarray, tags: Mapping[str, np.ndarray],
+              e1: np.ndarray) -> None:
         """Hold above the start tag, then plan the path once the target tag has been seen.
 
         The hold position is s* above the start tag (the platform's own position when the
         start tag is not in view); its orientation is the target's once the target has been
         seen, the start tag's before. The path starts at ``path_start_time`` or at the first
-        sight of the target after it, from the platform's measured position.
+        sight of the target after it, from the platform's measured position, once the start
+        is consistent with the measurements (distance errors and horizontal offset to the hold
+        pose within ``start_tolerance``) and the pre-flight check accepts the line. A path
+        interrupted by a fault is planned again from where the platform is.
         """
         cfg = self.config
         if self._goal_pose is None and "target" in tags:
@@ -227,19 +364,61 @@ class SurfaceFollowingController:
                 return
             rotation = self._goal_pose[:3, :3] if self._goal_pose is not None else above[:3, :3]
             self._hold_pose = spatial.make_pose(rotation, above[:3, 3])
-        if (self.trajectory is None and self._goal_pose is not None
-                and t >= cfg.path_start_time):
-            self.trajectory = StraightLineTrajectory(
-                platform_pose[:3, 3], self._goal_pose[:3, 3], self._goal_pose[:3, :3],
-                cfg.v_max, cfg.a_max, start_time=t, waypoint_period=cfg.waypoint_period)
+        if (self.trajectory is not None or self._goal_pose is None
+                or t < cfg.path_start_time):
+            return
+        position = platform_pose[:3, 3]
+        if not self._interrupted:
+            offset = float(np.linalg.norm(position[:2] - self._hold_pose[:2, 3]))
+            worst = float(np.nanmax(np.abs(e1)))
+            consistent = worst <= cfg.start_tolerance and offset <= cfg.start_tolerance
+            self._condition(t, "start", not consistent, "path", "start_delayed",
+                            f"path: start delayed, the platform is not settled (distance error "
+                            f"{1e3 * worst:.1f} mm, {1e3 * offset:.1f} mm from the hold pose; "
+                            f"tolerance {1e3 * cfg.start_tolerance:.0f} mm)")
+            if not consistent:
+                if t - cfg.path_start_time > cfg.start_timeout:
+                    self._refuse(t, f"path: the start is not consistent with the measurements "
+                                    f"after {cfg.start_timeout:g} s (distance error "
+                                    f"{1e3 * worst:.1f} mm, {1e3 * offset:.1f} mm from the "
+                                    f"hold pose)")
+                return
+        if cfg.preflight:
+            self.preflight_result = check_line(
+                self.robot, position, self._goal_pose[:3, 3], self._goal_pose[:3, :3],
+                tension_margin=cfg.tension_margin,
+                position_margin=cfg.preflight_position_margin, spacing=cfg.preflight_spacing)
+            if not self.preflight_result.feasible:
+                self._refuse(t, f"pre-flight refused the path: {self.preflight_result.message}")
+                return
+        if self._interrupted:
+            self._event(t, "path", "resumed", f"path: resumed, planned again from "
+                        f"({position[0]:.3f}, {position[1]:.3f}, {position[2]:.3f}) m")
+            self._interrupted = False
+        self.trajectory = StraightLineTrajectory(
+            position, self._goal_pose[:3, 3], self._goal_pose[:3, :3],
+            cfg.v_max, cfg.a_max, start_time=t, waypoint_period=cfg.waypoint_period)
+
+    def _refuse(self, t: float, message: str) -> None:
+        self._refused = message
+        self._event(t, "preflight", "preflight", message)
+
+    def _interrupt(self, t: float) -> None:
+        """Stop following the path and hold the last pose estimate; the path is planned again
+        from where the platform is when the inputs come back."""
+        if self.trajectory is not None:
+            self.trajectory = None
+            self._interrupted = True
+            self._degraded_pose = self._last_pose
 
     def _waypoint(self, t: float) -> tuple[Waypoint, Phase]:
         if self.trajectory is not None:
             wp = self.trajectory.waypoint(t)
             return wp, ("path" if t < self.trajectory.end_time else "arrived")
-        assert self._hold_pose is not None
-        wp = Waypoint(time=t, position=self._hold_pose[:3, 3].copy(),
-                      rotation=self._hold_pose[:3, :3].copy(), velocity=np.zeros(3))
+        hold = self._degraded_pose if self._interrupted else self._hold_pose
+        assert hold is not None
+        wp = Waypoint(time=t, position=hold[:3, 3].copy(), rotation=hold[:3, :3].copy(),
+                      velocity=np.zeros(3))
         return wp, "hold"
 
     # -- the law -------------------------------------------------------------------------------
@@ -247,40 +426,107 @@ class SurfaceFollowingController:
     def update(self, measurements: Measurements) -> ControlOutput:
         """Compute the cable velocities (m/s) for one control tick.
 
-        Until the first distance readings and platform pose have arrived, the command is
-        zero (phase ``"waiting"``). A tag pose with NaN/inf is ignored (as if not seen), a
-        distance with NaN keeps the sensor's last reading; if the law fails numerically the
-        command is brought to zero within the acceleration limit (phase ``"fault"``) — NaN or
-        inf never reaches the cable command.
+        Until the first readings of every distance sensor and a platform pose have arrived,
+        the command is zero (phase ``"waiting"``). Inputs are checked first (see the module
+        docstring); NaN or inf never reaches the cable command: a failure of the law, a stale
+        camera or too few sensors bring the command to zero within the acceleration limit
+        (phase ``"fault"``).
+
+        Raises:
+            ModelError: ``distances`` or ``distance_stamps`` of the wrong shape (a wiring
+                error, not a fault of the robot).
         """
+        self._tick_events = []
+        m = self.robot.exit_points.shape[0]
+        n = self.sensor_positions.shape[0]
         t = float(measurements.time)
-        distances = self._hold_distances(measurements.distances)
-        # a tag pose with NaN/inf anywhere is treated as not seen
-        tags = {name: pose for name, pose in measurements.tags.items()
-                if np.isfinite(pose).all()}
-        try:
-            return self._update(t, distances, tags, measurements)
-        except CdprFollowError:
-            # A numerical failure (a singular model, a solver that did not converge) must not
-            # stop the loop with a jump of the command: brake, within the acceleration limit.
-            m = self.robot.exit_points.shape[0]
-            n = self.sensor_positions.shape[0]
+        if not math.isfinite(t):
+            self._event(t, "law", "bad_input", f"Measurements.time is {t!r}; command braked")
             return self._finish(np.zeros(m), "fault", np.full(n, np.nan), np.full(6, np.nan),
                                 None, None)
+        values, usable = self._ingest(t, measurements)
+        try:
+            out = self._update(t, values, usable, measurements)
+            self._conditions.discard("law")
+            return out
+        except CdprFollowError as exc:
+            # A numerical failure (a singular model, a solver that did not converge) must not
+            # stop the loop with a jump of the command: brake, within the acceleration limit.
+            self._condition(t, "law", True, "law", "law_failure",
+                            f"law: {exc}; command braked to zero")
+            self._interrupt(t)
+            return self._finish(np.zeros(m), "fault", np.full(n, np.nan), np.full(6, np.nan),
+                                None, None, usable=usable)
 
-    def _update(self, t: float, distances: np.ndarray, tags: Mapping[str, np.ndarray],
+    def _update(self, t: float, distances: np.ndarray, usable: np.ndarray,
                 measurements: Measurements) -> ControlOutput:
         cfg = self.config
         n, m = self.sensor_positions.shape[0], self.robot.exit_points.shape[0]
-        if "mp" not in tags or not np.all(np.isfinite(distances)):
-            return self._finish(np.zeros(m), "waiting", np.full(n, np.nan), np.full(6, np.nan),
-                                None, None)
-        pose = self.platform_pose_from_tag(tags["mp"])
-        self._plan(t, pose, tags)
+        nan_e1, nan_e2 = np.full(n, np.nan), np.full(6, np.nan)
+        mp = self._tags.get("mp")
+        started = self._hold_pose is not None
+        if mp is None or mp.value is None or (not started and not usable.all()):
+            return self._finish(np.zeros(m), "waiting", nan_e1, nan_e2, None, None,
+                                usable=usable)
+        camera_age = mp.age(t)
+        stale = camera_age > cfg.monitor.max_camera_age
+        self._condition(t, "camera", stale, "camera mp", "stale",
+                        f"camera: platform tag not seen for {camera_age:.2f} s (more than "
+                        f"{cfg.monitor.max_camera_age:g} s); path stopped, command braked",
+                        "fresh", "camera: platform tag seen again")
+        pose = self.platform_pose_from_tag(mp.value)
+        self._last_pose = pose
+        if stale:
+            self._interrupt(t)
+            return self._finish(np.zeros(m), "fault", nan_e1, nan_e2, None, pose,
+                                usable=usable, camera_age=camera_age)
+        n_usable = int(usable.sum())
+        too_few = started and n_usable < 2
+        self._condition(t, "sensors", too_few, "law", "stopped",
+                        f"law: {n_usable} distance sensor(s) usable, at least 2 needed; "
+                        f"command braked to zero", "resumed", "law: distance sensors back")
+        if too_few:
+            self._interrupt(t)
+            return self._finish(np.zeros(m), "fault", nan_e1, nan_e2, None, pose,
+                                usable=usable, camera_age=camera_age)
+        e1_all = self.distance_task.error(distances)
+        e1_all = np.where(usable, e1_all, np.nan)
+        tensions = measurements.tensions
+        slack = over = False
+        if tensions is not None:
+            tv = np.asarray(tensions, dtype=float)
+            if tv.shape == (m,) and np.isfinite(tv).all():
+                slack, over = bool((tv < cfg.slack_tension).any()), \
+                    bool((tv > self.robot.tension_max).any())
+                self._condition(t, "slack", slack, "tension", "slack",
+                                f"tension: cable(s) {_cables(tv < cfg.slack_tension)} below "
+                                f"{cfg.slack_tension:g} N (slack); path paused",
+                                "tension_ok", "tension: no cable slack")
+                self._condition(t, "over", over, "tension", "over_tension",
+                                f"tension: cable(s) {_cables(tv > self.robot.tension_max)} "
+                                f"above {self.robot.tension_max:g} N; path paused",
+                                "tension_ok", "tension: tensions below the limit")
+        degraded = started and (n_usable < n or slack or over)
+        self._condition(t, "degraded", degraded and n_usable < n, "law", "degraded",
+                        f"law: {n_usable} of {n} distance sensors usable; path paused, distance "
+                        f"kept on them, orientation held", "restored",
+                        "law: every distance sensor in use")
+        if self._refused is not None:
+            return self._finish(np.zeros(m), "fault", e1_all, nan_e2, None, pose,
+                                usable=usable, camera_age=camera_age)
+        if degraded:
+            self._interrupt(t)  # hold where the platform is; planned again once restored
+        else:
+            self._plan(t, pose, self._held_tags(), e1_all)
         if self._hold_pose is None:
-            return self._finish(np.zeros(m), "waiting", self.distance_task.error(distances),
-                                np.full(6, np.nan), None, pose)
+            return self._finish(np.zeros(m), "waiting", e1_all, nan_e2, None, pose,
+                                usable=usable, camera_age=camera_age)
+        if self._refused is not None:
+            return self._finish(np.zeros(m), "fault", e1_all, nan_e2, None, pose,
+                                usable=usable, camera_age=camera_age)
         waypoint, phase = self._waypoint(t)
+        if degraded:
+            phase = "degraded"
         desired = spatial.make_pose(waypoint.rotation, waypoint.position)
 
         _, _, u_p = self.robot._cables(pose[:3, :3], pose[:3, 3])  # pose built here: no check
@@ -291,9 +537,20 @@ class SurfaceFollowingController:
             raise ConvergenceError(f"the SVD of the forward Jacobian did not converge "
                                    f"(LAPACK info={info})")
         rank = int(np.sum(sv > cfg.rtol * sv[0]))
+        self._condition(t, "singular", rank < a.shape[1], "law", "singular",
+                        f"law: the forward Jacobian has rank {rank} < {a.shape[1]} "
+                        f"(σ_min/σ_max = {sv[-1] / sv[0]:.1e}); truncated", "restored",
+                        "law: the forward Jacobian has full rank again")
         a_pinv = (vt[:rank].T / sv[:rank]) @ uu[:, :rank].T
-        e1 = self.distance_task.error(distances)
-        if cfg.law == "gpm-full" or cfg.interaction == "full":
+        law = cfg.law
+        if n_usable < n:
+            # keep the distance of the sensors' centroid; the orientation is held by task 2
+            l1 = self._l1_constant[usable].mean(axis=0, keepdims=True)
+            e1 = np.array([np.mean(e1_all[usable])])
+            j1 = l1 @ a_pinv
+            law = "gpm"
+        elif cfg.law == "gpm-full" or cfg.interaction == "full":
+            e1 = e1_all
             # the sign-corrected full form of eq. (2) at the plane estimated online, for the
             # beam model that is running
             try:
@@ -303,6 +560,7 @@ class SurfaceFollowingController:
                 # distances no plane can produce (a crease in the cone): constant eq. (4)
                 j1 = self._l1_constant @ a_pinv
         else:
+            e1 = e1_all
             j1 = self._l1_constant @ a_pinv  # eq. (4), (16)
         e2, j2 = self.pose_task.evaluate(a_pinv, pose, desired, check=False)
         lambda2 = cfg.lambda1 * cfg.gain_ratio
@@ -311,12 +569,12 @@ class SurfaceFollowingController:
             e2_eff[:3] -= waypoint.velocity / lambda2
 
         e3 = None
-        if cfg.law == "gpm-classic":
+        if law == "gpm-classic":
             u = control.classic_gpm_velocity(j1, e1, j2, e2_eff, cfg.lambda1, lambda2,
                                              rtol=cfg.rtol)
-        elif cfg.law == "pbvs":
+        elif law == "pbvs":
             u = baselines.pbvs_velocity(j2, e2_eff, lambda2, rtol=cfg.rtol)
-        elif cfg.law == "ivw":
+        elif law == "ivw":
             w_d, w_v = self._ivw_weights
             u = baselines.ivw_velocity(a_pinv, e1, e2_eff, pose[:3, :3], self.sensor_positions,
                                        cfg.lambda1, lambda2, w_d, w_v, rtol=cfg.rtol)
@@ -324,7 +582,7 @@ class SurfaceFollowingController:
             u = control.gpm_velocity(j1, e1, j2, e2_eff, cfg.lambda1, cfg.gain_ratio,
                                      rtol=cfg.rtol)
         tension = self._tension_task(t, pose, measurements) if cfg.tension_task else None
-        if tension is not None:
+        if tension is not None and n_usable == n:
             # Third level of the stack of tasks, q̇3 = q̇2 + (J3 P12)⁺ (ė3* − J3 q̇2). The null
             # space of [J1; J2] = L Â⁺ is exactly ker(Âᵀ) = span(N̂) (L = [L1; L2] has full
             # column rank), so P12 = N̂ N̂ᵀ and (J3 N̂ N̂ᵀ)⁺ = N̂ (J3 N̂)⁺: a 2×2 problem, equal to
@@ -338,7 +596,8 @@ class SurfaceFollowingController:
                 0, j3n.shape[1] - rhs.shape[0])))), cond=cfg.rtol)
             z = sol[:j3n.shape[1]] if info == 0 else np.zeros(j3n.shape[1])
             u = u + n_hat @ z
-        return self._finish(u, phase, e1, e2, waypoint, pose, e3)
+        return self._finish(u, phase, e1_all, e2, waypoint, pose, e3, usable=usable,
+                            camera_age=camera_age)
 
     def _tension_task(self, t: float, camera_pose: np.ndarray,
                       measurements: Measurements) -> tuple[np.ndarray, np.ndarray] | None:
@@ -408,7 +667,9 @@ class SurfaceFollowingController:
 
     def _finish(self, u: np.ndarray, phase: Phase, e1: np.ndarray, e2: np.ndarray,
                 waypoint: Waypoint | None, pose: np.ndarray | None,
-                e3: np.ndarray | None = None) -> ControlOutput:
+                e3: np.ndarray | None = None, *, usable: np.ndarray | None = None,
+                camera_age: float = math.inf) -> ControlOutput:
+        """Saturate, rate-limit and package the command (NaN/inf never leave here)."""
         cfg = self.config
         if not np.isfinite(u).all():
             u = np.zeros_like(u)
@@ -419,7 +680,9 @@ class SurfaceFollowingController:
         step = u - self._previous
         peak_step = float(np.abs(step).max())
         limit = cfg.max_cable_acceleration * cfg.period
-        if peak_step > limit:
+        rate_limited = peak_step > limit
+        if rate_limited:
             u = self._previous + step * (limit / peak_step)
         self._previous = u
-        return ControlOutput(u, phase, e1, e2, waypoint, pose, scale, e3)
+        return ControlOutput(u, phase, e1, e2, waypoint, pose, scale, e3, rate_limited,
+                             usable, camera_age, tuple(self._tick_events))

@@ -26,3 +26,17 @@ class ConvergenceError(CdprFollowError, RuntimeError):
 
 class InfeasibleError(CdprFollowError, RuntimeError):
     """A pose or path cannot be held with cable tensions within their limits."""
+
+
+class RunInterrupted(CdprFollowError, RuntimeError):
+    """A run was stopped by SIGINT or SIGTERM; what it had written is kept.
+
+    Attributes:
+        signal_number: the signal received.
+        signal_name: its name (``"SIGINT"``, ``"SIGTERM"``).
+    """
+
+    def __init__(self, signal_number: int, signal_name: str) -> None:
+        super().__init__(f"interrupted by {signal_name}")
+        self.signal_number = signal_number
+        self.signal_name = signal_name

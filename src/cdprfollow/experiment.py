@@ -25,14 +25,18 @@ from threadpoolctl import threadpool_limits
 from cdprfollow import figures, robots, spatial
 from cdprfollow.cdpr import Cdpr
 from cdprfollow.controller import ControllerConfig, SurfaceFollowingController
-from cdprfollow.errors import ScenarioError
+from cdprfollow.errors import RunInterrupted, ScenarioError
+from cdprfollow.faults import FaultInjector, FaultSpec
+from cdprfollow.files import events_csv, write_text_atomic
 from cdprfollow.log import RunLog
 from cdprfollow.metrics import MetricSettings, compute_metrics
+from cdprfollow.monitoring import MonitorConfig
 from cdprfollow.plants import ElasticPlant, KinematicPlant, Plant
 from cdprfollow.report import outcome_checks, write_report
 from cdprfollow.scenario import Scenario
 from cdprfollow.sensors.camera import CameraSpec, StatisticalCamera, TagSpec, look_at
 from cdprfollow.sensors.distance import DistanceSensorArray, DistanceSensorSpec
+from cdprfollow.signals import interruptible
 from cdprfollow.simulation import Camera, Rates, World, simulate
 from cdprfollow.surfaces import Plane, Surface, fuselage_scene
 
@@ -107,7 +111,26 @@ def controller_config(s: Scenario) -> ControllerConfig:
         max_cable_acceleration=s.control.max_cable_acceleration, period=s.control.period,
         v_max=s.trajectory.v_max, a_max=s.trajectory.a_max,
         waypoint_period=s.trajectory.waypoint_period, path_start_time=s.trajectory.start_time,
-        tension_task=s.control.tension.enabled, tension_gain=s.control.tension.gain)
+        tension_task=s.control.tension.enabled, tension_gain=s.control.tension.gain,
+        monitor=MonitorConfig(
+            min_range=s.sensors.min_range, max_range=s.sensors.max_range,
+            max_rate=s.safety.max_rate, jump_tolerance=s.safety.jump_tolerance,
+            stuck_time=s.safety.stuck_time, max_relative_tilt_deg=s.safety.max_relative_tilt_deg,
+            max_distance_age=s.safety.max_distance_age, max_camera_age=s.safety.max_camera_age),
+        preflight=s.safety.preflight,
+        preflight_position_margin=s.safety.preflight_position_margin,
+        preflight_spacing=s.safety.preflight_spacing, tension_margin=s.robot.tension_margin,
+        slack_tension=s.safety.slack_tension, start_tolerance=s.safety.start_tolerance,
+        start_timeout=s.safety.start_timeout)
+
+
+def fault_injector(s: Scenario) -> FaultInjector | None:
+    """The scenario's injected faults (``[[faults]]``), or None when there are none."""
+    if not s.faults:
+        return None
+    return FaultInjector([FaultSpec(kind=f.kind, start=f.start, duration=f.duration,
+                                    sensor=f.sensor, tag=f.tag, value=f.value)
+                          for f in s.faults], len(s.sensors.positions))
 
 
 def build_camera(s: Scenario, spec: CameraSpec, surface: Surface,
@@ -123,8 +146,14 @@ def build_camera(s: Scenario, spec: CameraSpec, surface: Surface,
             raise ScenarioError("camera.model: 'rendered' needs OpenCV; install it with "
                                 "pip install 'cdpr-follow[camera]'") from exc
         reference = tag_pose_on_surface(surface, s.tags.reference.xy, s.tags.reference.yaw_deg)
-        render = RenderSpec(noise_std=s.camera.pixel_noise * s.camera.error_scale)
-        return RenderedCamera(spec, tags, rng, reference, s.tags.reference.size, render)
+        k = s.camera.error_scale
+        defaults = RenderSpec()
+        render = RenderSpec(noise_std=s.camera.pixel_noise * k,
+                            reference_position_std=defaults.reference_position_std * k,
+                            reference_rotation_std=defaults.reference_rotation_std * k)
+        return RenderedCamera(spec, tags, rng, reference, s.tags.reference.size, render,
+                              platform_size=robots.ACROBOT_PLATFORM_SIZE,
+                              platform_mounting=mp_tag_mounting(s))
     return StatisticalCamera(spec, tags, rng)
 
 
@@ -196,7 +225,7 @@ def build_experiment(s: Scenario) -> Experiment:
                   mp_tag_mounting=mounting,
                   tension_noise_std=(s.control.tension.noise_std
                                      if s.plant.model != "kinematic" else None),
-                  rng=rng["tension_noise"])
+                  rng=rng["tension_noise"], faults=fault_injector(s))
     controller = SurfaceFollowingController(nominal, positions, mounting, controller_config(s))
     rates = Rates(control_period=s.control.period, sensor_period=sc.period,
                   sensor_latency=sc.latency, camera_period=s.camera.period,
@@ -234,7 +263,7 @@ def prepare_out_dir(out_dir: Path, force: bool) -> None:
 
 
 def run_experiment(s: Scenario, out_dir: Path | None = None, *, force: bool = False,
-                   make_figures: bool = True) -> RunResult:
+                   make_figures: bool = True, live: Any = None) -> RunResult:
     """Run a scenario; with ``out_dir``, write log, metrics, figures and report there.
 
     Args:
@@ -242,9 +271,12 @@ def run_experiment(s: Scenario, out_dir: Path | None = None, *, force: bool = Fa
         out_dir: output directory (None: in memory only).
         force: overwrite a directory that already holds a run.
         make_figures: draw the figures and the report (needs ``out_dir``).
+        live: a :class:`cdprfollow.live.LiveView` that serves the run on a local Foxglove
+            WebSocket while it runs (its pacing is left out of the wall time).
 
     Returns:
-        The run's log and metrics.
+        The run's log and metrics; with ``out_dir``, ``run.mcap`` too when the Foxglove SDK
+        is installed (:mod:`cdprfollow.foxglove_log`).
     """
     if out_dir is not None:
         out_dir = Path(out_dir)
@@ -256,14 +288,21 @@ def run_experiment(s: Scenario, out_dir: Path | None = None, *, force: bool = Fa
                  desired_distance=s.task.desired_distance,
                  extra_columns=w.plant.diagnostic_names)
     start = time.perf_counter()
+    counts = _CommandCounter(live.bind(exp) if live is not None else None)
     # The loop works on tiny matrices: BLAS threads only add synchronisation overhead.
-    with threadpool_limits(limits=1, user_api="blas"):
+    with threadpool_limits(limits=1, user_api="blas"), interruptible():
         try:
-            simulate(w, exp.controller, s.simulation.duration, exp.rates, log)
+            simulate(w, exp.controller, s.simulation.duration, exp.rates, log, on_tick=counts)
+        except RunInterrupted as exc:
+            log.close()
+            if out_dir is not None:
+                _write_interrupted(out_dir, s, log, exp.controller, exc)
+            raise
         finally:
             log.close()
-    wall = time.perf_counter() - start
+    wall = time.perf_counter() - start - (live.idle_s if live is not None else 0.0)
     metrics = compute_metrics(log, w.sensors, w.surface, exp.metric_settings)
+    metrics.update(safety_metrics(exp.controller, counts))
     band_low = s.robot.tension_min + s.robot.tension_margin
     metrics.update({
         "scenario": s.name, "seed": s.simulation.seed, "simulated_time_s": s.simulation.duration,
@@ -276,13 +315,68 @@ def run_experiment(s: Scenario, out_dir: Path | None = None, *, force: bool = Fa
     metrics.update(dynamics_metrics(log, w.plant, s.trajectory.start_time))
     metrics["checks"] = {c.name: c.passed for c in outcome_checks(metrics, s.task.settling_time)}
     if out_dir is not None:
-        (out_dir / "metrics.json").write_text(json.dumps(_jsonable(metrics), indent=2) + "\n")
-        (out_dir / "scenario.json").write_text(json.dumps(s.to_dict(), indent=2) + "\n")
+        write_text_atomic(out_dir / "scenario.json", json.dumps(s.to_dict(), indent=2) + "\n")
+        write_text_atomic(out_dir / "events.csv", events_csv(exp.controller.events))
+        from cdprfollow.foxglove_log import run_mcap
+
+        mcap_line = run_mcap(exp, log, out_dir)  # run.mcap, or why it is not there
         if make_figures:
             draw_figures(exp, log, metrics, out_dir)
             write_report(out_dir, s.name, metrics, s.task.settling_time,
-                         notes=report_notes(s, metrics))
+                         notes=report_notes(s, metrics) + [mcap_line])
+        # last: a metrics.json marks a complete run (prepare_out_dir looks for it)
+        write_text_atomic(out_dir / "metrics.json", json.dumps(_jsonable(metrics), indent=2)
+                          + "\n")
     return RunResult(exp, log, metrics, out_dir)
+
+
+class _CommandCounter:
+    """``on_tick`` callback counting saturated and rate-limited commands (then chaining)."""
+
+    def __init__(self, chained: Any = None) -> None:
+        self.ticks = self.saturated = self.rate_limited = 0
+        self.chained = chained
+
+    def __call__(self, t: float, out: Any) -> None:
+        self.ticks += 1
+        self.saturated += out.saturation < 1.0
+        self.rate_limited += out.rate_limited
+        if self.chained is not None:
+            self.chained(t, out)
+
+
+def safety_metrics(controller: SurfaceFollowingController,
+                   counts: _CommandCounter | None = None) -> dict[str, Any]:
+    """The run's fault events by kind, the pre-flight result, saturation counts."""
+    kinds: dict[str, int] = {}
+    for e in controller.events:
+        kinds[e.kind] = kinds.get(e.kind, 0) + 1
+    pre = controller.preflight_result
+    out: dict[str, Any] = {
+        "interrupted": False,
+        "fault_events": len(controller.events),
+        "fault_event_kinds": kinds,
+        "first_fault_event": (controller.events[0].message if controller.events else None),
+        "preflight": pre.message if pre is not None else None,
+        "preflight_feasible": pre.feasible if pre is not None else None,
+        "preflight_worst_margin_n": pre.worst_margin if pre is not None else None,
+    }
+    if counts is not None and counts.ticks:
+        out["saturated_ticks"] = counts.saturated
+        out["rate_limited_ticks"] = counts.rate_limited
+    return out
+
+
+def _write_interrupted(out_dir: Path, s: Scenario, log: RunLog,
+                       controller: SurfaceFollowingController, exc: RunInterrupted) -> None:
+    """What an interrupted run leaves: its events and a metrics.json that says so."""
+    t = log["t"]
+    metrics = {"scenario": s.name, "seed": s.simulation.seed, "interrupted": True,
+               "signal": exc.signal_name, "ticks": int(t.size),
+               "simulated_time_s": float(t[-1]) if t.size else 0.0,
+               "fault_events": len(controller.events)}
+    write_text_atomic(out_dir / "events.csv", events_csv(controller.events))
+    write_text_atomic(out_dir / "metrics.json", json.dumps(_jsonable(metrics), indent=2) + "\n")
 
 
 def _jsonable(x: Any) -> Any:

@@ -3,7 +3,9 @@
 One row per control tick. Columns (SI units; poses as position + unit quaternion w, x, y, z):
 
 * ``t`` (s), ``phase`` (0 waiting, 1 hold above the start, 2 on the path, 3 path ended, 4 fault:
-  braking after a numerical failure of the law);
+  command braked to zero — stale camera, fewer than two distance sensors, a refused path or a
+  numerical failure of the law; 5 degraded: path paused on a lost sensor or a slack cable;
+  see ``events.csv`` and docs/faults.md);
 * ``true_*``: true platform pose ʷT_p; ``cam_*``: the camera's estimate of it (NaN before
   the first frame);
 * ``s_i``: distance readings as the controller holds them (m); ``strue_i``: what each beam
@@ -19,6 +21,14 @@ One row per control tick. Columns (SI units; poses as position + unit quaternion
 * ``gt_*``: true platform position in the true target frame F_t (m) — the paper's C-Track
   ground truth (Fig. 8); ``vis_*``: the camera's platform position in the camera's target
   frame (m) and θu of the platform relative to the desired pose (rad) — the paper's Fig. 7;
+* ``meas_mp_*``, ``meas_start_*``, ``meas_target_*``: the tag poses ʷT̂_tag the controller
+  received at this tick (NaN when the tag was not in its input), ``meas_tension_i``: the
+  measured tensions it received (N, NaN without tension sensing), ``meas_winch_i``: the winch
+  encoder lengths it received (m), ``stamp_s_i``: when each distance it received was
+  measured (s, −inf before the first sample; NaN: no stamp given), ``stamp_mp``,
+  ``stamp_start``, ``stamp_target``: when each tag pose was measured (s; NaN: no stamp or
+  tag) — with ``t`` and ``s_i``, every input of the tick, so that ``cdpr-follow replay`` can
+  feed them through a controller again (docs/replay.md);
 * then the plant's own signals, if it has any (``extra_columns``, from
   :attr:`Plant.diagnostic_names <cdprfollow.plants.base.Plant.diagnostic_names>`; the MuJoCo
   plant logs the platform's speed and its swing away from the quasi-static pose).
@@ -41,7 +51,10 @@ if TYPE_CHECKING:
     from cdprfollow.controller import ControlOutput, Measurements
     from cdprfollow.simulation import World
 
-PHASES = {"waiting": 0, "hold": 1, "path": 2, "arrived": 3, "fault": 4}
+PHASES = {"waiting": 0, "hold": 1, "path": 2, "arrived": 3, "fault": 4, "degraded": 5}
+
+MEASURED_TAGS = ("mp", "start", "target")
+"""The camera's tags whose received poses are logged (``meas_<tag>_*``)."""
 
 _POSE = ["x", "y", "z", "qw", "qx", "qy", "qz"]
 _FLIP_COLUMNS = np.array([1.0, -1.0, -1.0])
@@ -79,6 +92,9 @@ class RunLog:
             + [f"tension_{i}" for i in c] + ["incompat", "saturation"]
             + ["gt_x", "gt_y", "gt_z"]
             + ["vis_x", "vis_y", "vis_z", "vis_tux", "vis_tuy", "vis_tuz"]
+            + [f"meas_{tag}_{k}" for tag in MEASURED_TAGS for k in _POSE]
+            + [f"meas_tension_{i}" for i in c] + [f"meas_winch_{i}" for i in c]
+            + [f"stamp_s_{i}" for i in s] + [f"stamp_{tag}" for tag in MEASURED_TAGS]
             + list(extra_columns)
         )
         self._n_extra = len(extra_columns)
@@ -97,6 +113,7 @@ class RunLog:
         self._target_true_inv = np.eye(4)
         self._nan_pose = np.full(12, np.nan)
         self._nan_cables = np.full(n_cables, np.nan)
+        self._nan_sensors = np.full(n_sensors, np.nan)
         self._surface: Any = None
         self._robot: Any = None
         if path is not None:
@@ -156,11 +173,23 @@ class RunLog:
                 vis_p = t_inv[:3, :3] @ est[:3, 3] + t_inv[:3, 3]
                 rel = (self._desired_rotation.T @ est[:3, :3]).ravel()
         wp = out.waypoint.position if out.waypoint is not None else np.full(3, np.nan)
+        received = []
+        tag_stamps = getattr(meas, "tag_stamps", None) or {}
+        stamps = []
+        for name in MEASURED_TAGS:
+            tag = meas.tags.get(name)
+            received.append(self._nan_pose if tag is None else
+                            np.concatenate([tag[:3, :3].ravel(), tag[:3, 3]]))
+            stamps.append(float(tag_stamps.get(name, np.nan)) if tag is not None else np.nan)
+        distance_stamps = getattr(meas, "distance_stamps", None)
         parts = [
             [t, PHASES[out.phase]], pose[:3, :3].ravel(), pose[:3, 3], cam,
             meas.distances, true_d, [dist_err, np.nan], out.e1, out.e2, wp,
             out.cable_velocity, commanded_lengths, self._nan_cables, plant.tensions,
-            [incompat, out.saturation], gt, vis_p, rel,
+            [incompat, out.saturation], gt, vis_p, rel, *received,
+            self._nan_cables if meas.tensions is None else meas.tensions,
+            self._nan_cables if meas.cable_lengths is None else meas.cable_lengths,
+            self._nan_sensors if distance_stamps is None else distance_stamps, stamps,
         ]
         if self._n_extra:
             parts.append(plant.diagnostics())
@@ -195,8 +224,14 @@ class RunLog:
             u_col = 3 * n + 2 + 6 + 3
             middle[sampled, inc_col] = _incompatibility(
                 rot[sampled], true_p[sampled], middle[sampled, u_col:u_col + m], self._robot)
+        i += 9
+        received = []
+        for _ in MEASURED_TAGS:
+            tag_r, tag_p = raw[:, i:i + 9], raw[:, i + 9:i + 12]
+            received += [tag_p, _quaternions(tag_r)]
+            i += 12
         block = np.hstack([raw[:, :2], true_p, _quaternions(true_r), cam_p, _quaternions(cam_r),
-                           middle, vis_tu, raw[:, i + 9:]])
+                           middle, vis_tu, *received, raw[:, i:]])
         self._blocks.append(block)
         self._derived = len(self._raw)
 

@@ -148,42 +148,117 @@ def write_report(out_dir: Path, scenario_name: str, metrics: dict[str, Any],
     md_path = out_dir / "report.md"
     md_path.write_text("\n".join(md) + "\n", encoding="utf-8")
 
-    def img(name: str) -> str:
-        data = base64.b64encode((out_dir / name).read_bytes()).decode("ascii")
-        return f'<img alt="{html.escape(name)}" src="data:image/png;base64,{data}">'
-
-    table = "".join(f"<tr><td>{html.escape(a)}</td><td>{html.escape(b)}</td>"
-                    f"<td>{html.escape(c)}</td><td>{html.escape(d)}</td></tr>" for a, b, c, d in rows)
+    n_pass = sum(c.passed for c in checks)
+    cards = [
+        ("settling time", f"{_fmt(metrics['settling_time_s'])} s", "paper 3.4 s"),
+        ("final distance error", f"{_fmt(metrics['final_distance_error_mm'])} mm",
+         f"floor {_fmt(metrics['distance_floor_mm'])} mm, paper 3 mm"),
+        ("vision error e_p", f"{_fmt(metrics['vision_position_error_mm'], 1)} mm",
+         "paper 50 mm"),
+        ("outcome checks", f"{n_pass} / {len(checks)} pass",
+         "all pass" if n_pass == len(checks) else
+         "failed: " + ", ".join(c.name for c in checks if not c.passed)),
+    ]
     check_rows = "".join(
         f"<tr><td>{html.escape(c.name)}</td><td>{html.escape(c.rule)}</td>"
         f"<td class={'pass' if c.passed else 'fail'}>{'pass' if c.passed else 'FAIL'}</td></tr>"
         for c in checks)
-    figs = "".join(f"<figure>{img(name)}<figcaption>{html.escape(title)}</figcaption></figure>"
-                   for name, title in FIGURES if (out_dir / name).exists())
-    note_html = ("<h2>Notes</h2><ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in notes)
-                 + "</ul>") if notes else ""
-    page = f"""<!doctype html>
-<html lang="en"><head><meta charset="utf-8"><title>cdpr-follow: {html.escape(scenario_name)}</title>
-<style>
-body {{ font-family: system-ui, sans-serif; max-width: 60rem; margin: 2rem auto; padding: 0 1rem;
-       color: #222; }}
-table {{ border-collapse: collapse; margin: 1rem 0; width: 100%; font-size: 0.92rem; }}
-td, th {{ border: 1px solid #ccc; padding: 0.3rem 0.5rem; text-align: left; }}
-th {{ background: #f2f2f2; }}
-td.pass {{ color: #176b1d; font-weight: 600; }} td.fail {{ color: #b00020; font-weight: 700; }}
-figure {{ margin: 1.5rem 0; }} img {{ max-width: 100%; }}
-figcaption {{ color: #555; font-size: 0.9rem; }}
-</style></head><body>
-<h1>cdpr-follow run: {html.escape(scenario_name)}</h1>
-<p>{html.escape(md[2])}</p>
-<h2>This run next to the paper</h2>
-<table><tr><th>quantity</th><th>this run</th><th>paper</th><th>note</th></tr>{table}</table>
-<h2>Outcome checks</h2>
-<table><tr><th>check</th><th>rule</th><th>result</th></tr>{check_rows}</table>
-{note_html}
-<h2>Figures</h2>{figs}
-</body></html>
-"""
+    body = [
+        f"<p class=lead>{html.escape(md[2])}</p>",
+        html_cards(cards, ok=n_pass == len(checks)),
+        "<h2>This run next to the paper</h2>",
+        html_table(["quantity", "this run", "paper", "note"], rows),
+        "<h2>Outcome checks</h2>",
+        "<table><thead><tr><th>check</th><th>rule</th><th>result</th></tr></thead>"
+        f"<tbody>{check_rows}</tbody></table>",
+    ]
+    if notes:
+        body.append("<h2>Notes</h2><ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in notes)
+                    + "</ul>")
+    figs = [f"<figure>{img_tag(out_dir / name)}<figcaption>{html.escape(title)}</figcaption>"
+            f"</figure>" for name, title in FIGURES if (out_dir / name).exists()]
+    if figs:
+        body.append("<h2>Figures</h2><div class=figures>" + "".join(figs) + "</div>")
+    page = html_page(f"cdpr-follow run: {scenario_name}", "\n".join(body))
     html_path = out_dir / "report.html"
     html_path.write_text(page, encoding="utf-8")
     return md_path, html_path
+
+
+# -- HTML rendering (one self-contained file: inline CSS, figures as data URIs) ---------------
+
+CSS = """
+:root { --ink: #1d2329; --muted: #5b6770; --line: #d9dee3; --band: #f5f7f9;
+        --ok: #17703a; --bad: #b3261e; --accent: #1f5f99; }
+* { box-sizing: border-box; }
+body { font: 15px/1.5 system-ui, -apple-system, "Segoe UI", Roboto, "DejaVu Sans", sans-serif;
+       color: var(--ink); max-width: 72rem; margin: 0 auto; padding: 1.5rem 2rem 3rem; }
+header { border-bottom: 3px solid var(--accent); margin-bottom: 1.2rem; }
+h1 { font-size: 1.6rem; margin: 0 0 0.4rem; }
+h2 { font-size: 1.15rem; margin: 2rem 0 0.6rem; padding-bottom: 0.2rem;
+     border-bottom: 1px solid var(--line); }
+.lead { color: var(--muted); margin-top: 0; }
+.cards { display: grid; grid-template-columns: repeat(auto-fit, minmax(14rem, 1fr));
+         gap: 0.8rem; margin: 1rem 0; }
+.card { border: 1px solid var(--line); border-left: 5px solid var(--accent);
+        border-radius: 6px; padding: 0.6rem 0.9rem; background: var(--band); }
+.card.ok { border-left-color: var(--ok); } .card.bad { border-left-color: var(--bad); }
+.card .label { font-size: 0.8rem; text-transform: uppercase; letter-spacing: 0.04em;
+               color: var(--muted); }
+.card .value { font-size: 1.45rem; font-weight: 650; }
+.card .sub { font-size: 0.85rem; color: var(--muted); }
+table { border-collapse: collapse; width: 100%; font-size: 0.92rem; margin: 0.4rem 0; }
+th, td { border-bottom: 1px solid var(--line); padding: 0.35rem 0.6rem; text-align: left;
+         vertical-align: top; }
+th { background: var(--band); font-weight: 600; }
+tbody tr:nth-child(even) td { background: #fafbfc; }
+td.pass { color: var(--ok); font-weight: 650; } td.fail { color: var(--bad); font-weight: 700; }
+ul { padding-left: 1.3rem; } li { margin: 0.25rem 0; }
+.figures { display: grid; grid-template-columns: repeat(auto-fit, minmax(32rem, 1fr));
+           gap: 1rem; }
+figure { margin: 0; border: 1px solid var(--line); border-radius: 6px; padding: 0.5rem;
+         background: #fff; }
+figure img { width: 100%; height: auto; display: block; }
+figcaption { color: var(--muted); font-size: 0.88rem; margin-top: 0.3rem; }
+footer { margin-top: 2.5rem; color: var(--muted); font-size: 0.8rem; }
+"""
+
+
+def img_tag(path: Path) -> str:
+    """An ``<img>`` with the PNG embedded as a base64 data URI."""
+    data = base64.b64encode(Path(path).read_bytes()).decode("ascii")
+    return f'<img alt="{html.escape(Path(path).name)}" src="data:image/png;base64,{data}">'
+
+
+def html_table(header: list[str], rows: list[tuple[str, ...]] | list[list[str]]) -> str:
+    """A table with a header row; every cell is escaped."""
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in row) + "</tr>"
+                   for row in rows)
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def html_cards(cards: list[tuple[str, str, str]], ok: bool | None = None) -> str:
+    """Headline numbers as cards: (label, value, sub-line); the last card is coloured by
+    ``ok`` (green when true, red when false)."""
+    out = []
+    for i, (label, value, sub) in enumerate(cards):
+        cls = "card"
+        if ok is not None and i == len(cards) - 1:
+            cls += " ok" if ok else " bad"
+        out.append(f"<div class='{cls}'><div class=label>{html.escape(label)}</div>"
+                   f"<div class=value>{html.escape(value)}</div>"
+                   f"<div class=sub>{html.escape(sub)}</div></div>")
+    return "<div class=cards>" + "".join(out) + "</div>"
+
+
+def html_page(title: str, body: str) -> str:
+    """A whole self-contained HTML page: inline CSS, no external resource."""
+    from cdprfollow import __version__
+
+    return (f"<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+            f"<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"
+            f"<title>{html.escape(title)}</title><style>{CSS}</style></head><body>\n"
+            f"<header><h1>{html.escape(title)}</h1></header>\n{body}\n"
+            f"<footer>cdpr-follow {html.escape(__version__)} — Rousseau, Pedemonte, Caro, "
+            f"Chaumette, ICRA 2023</footer>\n</body></html>\n")

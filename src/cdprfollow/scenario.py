@@ -32,10 +32,11 @@ Provenance = Literal["paper", "derived", "chosen"]
 
 
 def _f(default: Any, unit: str, doc: str, provenance: Provenance, *, minimum: float | None = None,
-       exclusive_minimum: bool = False, maximum: float | None = None) -> Any:
-    """A documented scenario field."""
+       exclusive_minimum: bool = False, maximum: float | None = None,
+       allow_inf: bool = False) -> Any:
+    """A documented scenario field (``allow_inf``: ``inf`` is a valid value)."""
     meta = {"unit": unit, "doc": doc, "provenance": provenance, "minimum": minimum,
-            "exclusive_minimum": exclusive_minimum, "maximum": maximum}
+            "exclusive_minimum": exclusive_minimum, "maximum": maximum, "allow_inf": allow_inf}
     if isinstance(default, list):
         return field(default_factory=lambda: copy.deepcopy(default), metadata=meta)
     return field(default=default, metadata=meta)
@@ -201,10 +202,11 @@ class CameraConfig:
         "chosen")
     pixel_noise: float = _f(2.0, "gray levels", "sensor noise of the rendered frames (0–255 "
                             "scale)", "chosen", minimum=0.0)
-    position: list[float] = _f([0.35, -0.75, 0.85], "m", "optical centre in F_w (in front of "
-                               "the cell, off the path's axis so that the platform does not "
-                               "hide the target tag)", "chosen")
-    look_at: list[float] = _f([0.6, 0.55, 0.25], "m", "point on the optical axis", "chosen")
+    position: list[float] = _f([-0.15, -0.65, 0.85], "m", "optical centre in F_w (in front of "
+                               "the cell and 0.75 m to the side of the path, so that the "
+                               "platform's body never hides the target tag behind it; tags "
+                               "1.2–1.8 m away)", "chosen")
+    look_at: list[float] = _f([0.5, 0.45, 0.2], "m", "point on the optical axis", "chosen")
     period: float = _f(1.0 / 30.0, "s", "one frame every 1/30 s", "paper", minimum=0.0,
                        exclusive_minimum=True)
     latency: float = _f(0.0, "s", "delay from frame to controller", "chosen", minimum=0.0)
@@ -285,6 +287,62 @@ class ControlConfig:
 
 
 @dataclass
+class SafetyConfig:
+    """Input checks, bounded ages and pre-flight of the controller (docs/faults.md)."""
+
+    max_camera_age: float = _f(0.5, "s", "the platform-tag estimate is held at most this long; "
+                               "after it the path stops and the command is braked to zero",
+                               "chosen", minimum=0.0, exclusive_minimum=True)
+    max_distance_age: float = _f(0.3, "s", "a distance sensor with no accepted reading for this "
+                                 "long is excluded (≈ 4 readings at 80 ms)", "chosen",
+                                 minimum=0.0, exclusive_minimum=True)
+    max_rate: float = _f(0.5, "m/s", "largest plausible rate of change of a reading (the "
+                         "platform moves at ≤ 0.1 m/s); faster is a spike", "chosen",
+                         minimum=0.0, exclusive_minimum=True)
+    jump_tolerance: float = _f(0.005, "m", "allowance added to max_rate·Δt for noise",
+                               "chosen", minimum=0.0, exclusive_minimum=True)
+    stuck_time: float = _f(1.2, "s", "a reading that repeats exactly for this long is stuck "
+                           "(0: no check)", "chosen", minimum=0.0)
+    max_relative_tilt_deg: float = _f(45.0, "deg", "largest tilt of the echoes' plane "
+                                      "relative to the platform before the outlying sensor is "
+                                      "excluded (creases of 25° stay below)", "chosen",
+                                      minimum=0.0, exclusive_minimum=True, maximum=89.0)
+    preflight: bool = _f(True, "-", "check the planned line for tension feasibility before "
+                         "moving; refuse an infeasible one", "chosen")
+    preflight_position_margin: float = _f(0.05, "m", "the line is also checked displaced by ± "
+                                          "this along each axis (the camera's error)", "chosen",
+                                          minimum=0.0)
+    preflight_spacing: float = _f(0.1, "m", "largest distance between checked waypoints",
+                                  "chosen", minimum=0.0, exclusive_minimum=True)
+    slack_tension: float = _f(0.5, "N", "a measured tension below this is a slack cable: the "
+                              "path pauses", "chosen", minimum=0.0)
+    start_tolerance: float = _f(0.02, "m", "the path starts once every distance error and the "
+                                "horizontal offset to the hold pose are within this", "chosen",
+                                minimum=0.0, exclusive_minimum=True)
+    start_timeout: float = _f(10.0, "s", "an inconsistent start is waited for this long after "
+                              "trajectory.start_time, then the path is refused", "chosen",
+                              minimum=0.0, exclusive_minimum=True)
+
+
+@dataclass
+class FaultConfig:
+    """A fault injected into the simulated inputs (``[[faults]]`` tables; docs/faults.md)."""
+
+    kind: Literal["no_echo", "stuck", "spike", "camera_loss", "camera_delay"] = _f(
+        "no_echo", "-", "`no_echo`: the sensor gives no reading; `stuck`: its reading "
+        "freezes; `spike`: `value` m added; `camera_loss`: the tag `tag` is not reported; "
+        "`camera_delay`: frames arrive `value` s late", "chosen")
+    start: float = _f(0.0, "s", "when the fault starts", "chosen", minimum=0.0)
+    duration: float = _f(math.inf, "s", "how long it lasts (inf: to the end; a spike of 0 "
+                         "hits one sample)", "chosen", minimum=0.0, allow_inf=True)
+    sensor: int = _f(1, "-", "1-based index of the distance sensor (sensor faults)", "chosen",
+                     minimum=1)
+    tag: Literal["mp", "start", "target"] = _f("mp", "-", "the tag lost (`camera_loss`)",
+                                               "chosen")
+    value: float = _f(0.0, "m or s", "spike height (m) or frame delay (s)", "chosen")
+
+
+@dataclass
 class InitialConfig:
     """Where the platform starts: not parallel and not at s*, so the settling shows."""
 
@@ -320,6 +378,9 @@ class Scenario:
     control: ControlConfig = field(default_factory=ControlConfig)
     initial: InitialConfig = field(default_factory=InitialConfig)
     simulation: SimulationConfig = field(default_factory=SimulationConfig)
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    faults: list[FaultConfig] = _f([], "-", "faults injected into the simulated inputs, in "
+                                   "`[[faults]]` tables (fields below)", "chosen")
 
     @property
     def lambda1(self) -> float:
@@ -377,7 +438,7 @@ def _convert(value: Any, tp: Any, path: str, meta: dict[str, Any]) -> Any:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ScenarioError(f"{path}: expected a number, got {_describe(value)}")
         value = float(value)
-        if not math.isfinite(value):
+        if not math.isfinite(value) and not (meta.get("allow_inf") and value == math.inf):
             raise ScenarioError(f"{path}: expected a finite number, got {value}")
         _check_range(value, path, meta)
         return value
@@ -471,6 +532,15 @@ def _validate_semantics(s: Scenario) -> None:
             f"({s.sensors.min_range:g}, {s.sensors.max_range:g}) m, got {s.task.desired_distance:g} m")
     if np.linalg.norm(np.subtract(s.camera.look_at, s.camera.position)) < 1e-6:
         raise ScenarioError("camera.look_at: must differ from camera.position")
+    for i, fault in enumerate(s.faults):
+        if fault.kind in ("no_echo", "stuck", "spike") and fault.sensor > len(pos):
+            raise ScenarioError(f"faults[{i}].sensor: expected 1…{len(pos)} (the number of "
+                                f"sensors), got {fault.sensor}")
+        if fault.kind == "camera_delay" and not fault.value > 0.0:
+            raise ScenarioError(f"faults[{i}].value: a camera_delay needs a delay > 0 s, "
+                                f"got {fault.value:g}")
+        if fault.kind == "spike" and fault.value == 0.0:
+            raise ScenarioError(f"faults[{i}].value: a spike needs a height ≠ 0 m, got 0")
     if s.trajectory.start_time >= s.simulation.duration:
         raise ScenarioError(f"trajectory.start_time: expected less than simulation.duration = "
                             f"{s.simulation.duration:g} s, got {s.trajectory.start_time:g} s")
@@ -577,6 +647,11 @@ def _rows(cls: type, prefix: str, instance: Any) -> list[tuple[str, str, str, st
             rows.extend(_rows(hints[f.name], path + ".", value))
             continue
         meta = f.metadata
+        item = typing.get_args(hints[f.name])
+        if typing.get_origin(hints[f.name]) is list and item and dataclasses.is_dataclass(item[0]):
+            rows.append((path, str(value), "-", meta.get("provenance", ""), meta.get("doc", "")))
+            rows.extend(_rows(item[0], path + "[].", item[0]()))
+            continue
         if isinstance(value, float):
             shown = f"{value:.6g}"
         elif isinstance(value, bool):

@@ -8,13 +8,14 @@ advances at the control period.
 
 from __future__ import annotations
 
-from collections import deque
+import math
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Protocol
 
 import numpy as np
 
 from cdprfollow.controller import ControlOutput, Measurements, SurfaceFollowingController
+from cdprfollow.faults import FaultInjector
 from cdprfollow.log import RunLog
 from cdprfollow.plants.base import Plant
 from cdprfollow.sensors.distance import DistanceSensorArray
@@ -43,6 +44,7 @@ class World:
         tension_noise_std: noise of the winch tension measurement (N); None: no tension
             sensing.
         rng: generator of the run's per-tick random draws (tension noise).
+        faults: injected faults (sensor readings, camera frames), or None.
     """
 
     plant: Plant
@@ -53,6 +55,7 @@ class World:
     mp_tag_mounting: np.ndarray
     tension_noise_std: float | None = 0.2
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
+    faults: FaultInjector | None = None
 
 
 @dataclass(frozen=True)
@@ -70,33 +73,44 @@ _SKIPPED = object()
 
 
 class _SampledInput:
-    """Samples a source every ``period`` and delivers each sample ``latency`` later."""
+    """Samples a source every ``period`` and delivers each sample ``latency`` later.
+
+    ``value`` is the latest delivered sample and ``stamp`` the time (s) it was taken.
+    """
 
     def __init__(self, period: float, latency: float, initial: Any) -> None:
         self.period = period
         self.latency = latency
         self.value = initial
+        self.stamp = -math.inf
         self._next = 0.0
-        self._pending: deque[tuple[float, Any]] = deque()
+        self._pending: list[tuple[float, float, Any]] = []
 
-    def advance(self, t: float, sample: Callable[[], Any], eps: float = 1e-9) -> None:
+    def advance(self, t: float, sample: Callable[[], Any], eps: float = 1e-9,
+                extra_delay: Callable[[float], float] | None = None) -> None:
         """Take the samples due by ``t`` and deliver those whose latency has elapsed.
 
         Samples are taken at the first tick at or after their time (the world is only known
-        at ticks). A sample that would be delivered and overwritten within this same call is
-        never seen, so it is not computed.
+        at ticks; their stamp is that tick). A sample that would be delivered and overwritten
+        within this same call is never seen, so it is not computed. ``extra_delay(t)`` adds a
+        delivery delay (s) to a sample taken at ``t`` (an injected fault); samples then may
+        arrive out of order, the latest delivered one being the value.
         """
         due = []
         while self._next <= t + eps:
-            due.append(self._next + self.latency)
+            delay = self.latency + (extra_delay(t) if extra_delay is not None else 0.0)
+            due.append(self._next + delay)
             self._next += self.period
         for i, delivery in enumerate(due):
-            superseded = i + 1 < len(due) and due[i + 1] <= t + eps
-            self._pending.append((delivery, _SKIPPED if superseded else sample()))
-        while self._pending and self._pending[0][0] <= t + eps:
-            value = self._pending.popleft()[1]
-            if value is not _SKIPPED:
-                self.value = value
+            superseded = i + 1 < len(due) and max(delivery, due[i + 1]) <= t + eps
+            self._pending.append((delivery, t, _SKIPPED if superseded else sample()))
+        keep = []
+        for delivery, stamp, value in self._pending:
+            if delivery > t + eps:
+                keep.append((delivery, stamp, value))
+            elif value is not _SKIPPED:
+                self.value, self.stamp = value, stamp
+        self._pending = keep
 
 
 def world_tag_poses(world: World) -> dict[str, np.ndarray]:
@@ -133,23 +147,34 @@ def simulate(world: World, controller: SurfaceFollowingController, duration: flo
     commanded_lengths = None
     truth: list[np.ndarray] = []
 
+    faults = world.faults
+
     def sample_distances() -> np.ndarray:
         true = world.sensors.true_distances(plant.pose, world.surface)
         truth.append(true)
-        return world.sensors.reading_from(true)
+        reading = world.sensors.reading_from(true)
+        return faults.distances(t, reading) if faults is not None else reading
+
+    def sample_camera() -> dict[str, np.ndarray]:
+        frame = world.camera.observe(world_tag_poses(world))
+        return faults.frame(t, frame) if faults is not None else frame
+
+    delay = faults.camera_delay if faults is not None else None
 
     try:
         for k in range(steps + 1):
             t = k * dt
             truth.clear()
             distances.advance(t, sample_distances)
-            camera.advance(t, lambda: world.camera.observe(world_tag_poses(world)))
+            camera.advance(t, sample_camera, extra_delay=delay)
             tensions = None
             if world.tension_noise_std is not None:
                 tensions = plant.tensions + world.rng.normal(0.0, world.tension_noise_std,
                                                              plant.tensions.shape)
             meas = Measurements(time=t, distances=distances.value, tags=camera.value,
-                                tensions=tensions, cable_lengths=plant.winch_lengths.copy())
+                                tensions=tensions, cable_lengths=plant.winch_lengths.copy(),
+                                distance_stamps=np.full(n_sensors, distances.stamp),
+                                tag_stamps=dict.fromkeys(camera.value, camera.stamp))
             out = controller.update(meas)
             if commanded_lengths is None:
                 commanded_lengths = plant.cable_lengths.copy()

@@ -7,8 +7,10 @@ this camera produces them the way the paper's pipeline does:
    distortion) of every tag in view. A planar tag is an exact homography of its bitmap (the
    36h11 bitmaps come from OpenCV's AprilTag dictionary), warped with the projections of its
    four outer corners (distortion is applied to the corners, so it is exact at the corners and
-   first-order inside a tag of ≈ 30 px). Then sensor noise (Gaussian, gray levels), optional
-   blur and an exposure gain.
+   first-order inside a tag of ≈ 30 px). The platform's body, an opaque box, is drawn in the
+   same far-to-near order, so it hides the world tags behind it (they are then not detected)
+   and carries the platform tag on its face. Then the lens blur (Gaussian, 0.7 px by
+   default), sensor noise (Gaussian, gray levels) and an exposure gain.
 2. **Detect** with OpenCV's ArUco detector on ``DICT_APRILTAG_36h11`` with sub-pixel corner
    refinement.
 3. **Estimate each tag's pose** from its four corners with ``solvePnPGeneric`` and
@@ -62,22 +64,29 @@ class RenderSpec:
         true_distortion: the lens' true radial distortion k1 (OpenCV model, normalised
             coordinates); −0.1 is typical of a 6 mm lens on a 1/1.8" sensor.
         noise_std: sensor noise (gray levels, 0–255).
-        blur_sigma: Gaussian blur of the frame (px); 0: none.
+        blur_sigma: Gaussian blur of the frame (px); 0: none. 0.7 px: the point spread of a
+            small 6 mm lens at f/2–f/4 slightly out of focus over the 1.2–1.7 m the tags span,
+            on 10.6 µm (binned) pixels.
         exposure: gain applied to the scene (1: nominal).
         background: gray level of the (plain) background.
-        reference_position_std: error of the reference tag's offline pose, per axis (m).
-        reference_rotation_std: error of the reference tag's offline pose, rotation (rad).
+        platform_gray: gray level of the platform's body (dark anodised aluminium).
+        reference_position_std: error of the reference tag's offline pose in F_w, per axis
+            (m); 5 mm: a tag laid by hand on the cell's floor and measured against the frame
+            with a tape or a ruler.
+        reference_rotation_std: error of the reference tag's offline pose in F_w, rotation
+            per axis (rad); 1°: its yaw set by eye against the frame's edges (it lies flat).
         ambiguity_ratio: IPPE's two solutions count as ambiguous when their reprojection
             errors are within this ratio.
     """
 
     true_distortion: float = -0.1
     noise_std: float = 2.0
-    blur_sigma: float = 0.0
+    platform_gray: int = 90
+    blur_sigma: float = 0.7
     exposure: float = 1.0
     background: int = 150
-    reference_position_std: float = 1e-3
-    reference_rotation_std: float = math.radians(0.2)
+    reference_position_std: float = 5e-3
+    reference_rotation_std: float = math.radians(1.0)
     ambiguity_ratio: float = 1.5
 
     def __post_init__(self) -> None:
@@ -88,8 +97,10 @@ class RenderSpec:
                 raise ModelError(f"RenderSpec.{name}: expected a finite value ≥ 0, got {v!r}")
         if not (math.isfinite(self.exposure) and self.exposure > 0.0):
             raise ModelError(f"RenderSpec.exposure: expected a value > 0, got {self.exposure!r}")
-        if not 0 <= self.background <= 255:
-            raise ModelError(f"RenderSpec.background: expected 0–255, got {self.background!r}")
+        for name in ("background", "platform_gray"):
+            if not 0 <= getattr(self, name) <= 255:
+                raise ModelError(f"RenderSpec.{name}: expected 0–255, got "
+                                 f"{getattr(self, name)!r}")
         if not self.ambiguity_ratio >= 1.0:
             raise ModelError(f"RenderSpec.ambiguity_ratio: expected ≥ 1, got "
                              f"{self.ambiguity_ratio!r}")
@@ -121,13 +132,40 @@ class RenderedCamera:
         reference_pose: true ʷT_ref of the reference tag.
         reference_size: printed size of the reference tag (m).
         render: rendering and calibration-chain parameters.
+        platform_size: (length x_p, width y_p, height) of the platform's box (m); with
+            ``platform_mounting`` the box is drawn, as an opaque occluder, in every frame: a
+            tag behind it is hidden and not detected. None: no platform in the frames.
+        platform_mounting: nominal ᵖT_tag of the platform tag (the pose the caller passes
+            for it is the platform pose times this), from which the platform pose is found.
+            F_p has its origin at the bottom-face centre and z_p down, so the box spans
+            ``|x_p| ≤ L/2, |y_p| ≤ W/2, −H ≤ z_p ≤ 0``.
+        platform_tag: name of the tag mounted on the platform.
     """
 
     def __init__(self, spec: CameraSpec, tags: Sequence[TagSpec], rng: np.random.Generator,
                  reference_pose: ArrayLike, reference_size: float = 0.08,
-                 render: RenderSpec | None = None) -> None:
+                 render: RenderSpec | None = None,
+                 platform_size: Sequence[float] | None = None,
+                 platform_mounting: ArrayLike | None = None,
+                 platform_tag: str = "mp") -> None:
         if not isinstance(rng, np.random.Generator):
             raise ModelError("RenderedCamera: rng must be a numpy.random.Generator")
+        if (platform_size is None) != (platform_mounting is None):
+            raise ModelError("RenderedCamera: give both platform_size and platform_mounting "
+                             "(to draw the platform) or neither")
+        self._box: Array | None = None
+        self._tag_in_platform: Array | None = None
+        self._platform_tag = platform_tag
+        if platform_size is not None:
+            size = np.asarray(platform_size, dtype=float)
+            if size.shape != (3,) or not np.all(np.isfinite(size)) or np.any(size <= 0.0):
+                raise ModelError("RenderedCamera: platform_size must be three positive lengths "
+                                 f"(m), got {platform_size!r}")
+            lx, ly, lz = size
+            self._box = np.array([[sx * 0.5 * lx, sy * 0.5 * ly, z]
+                                  for sx in (-1.0, 1.0) for sy in (-1.0, 1.0)
+                                  for z in (-lz, 0.0)])
+            self._tag_in_platform = se3_inv(np.asarray(platform_mounting, dtype=float))
         self.spec = spec
         self.render_spec = render if render is not None else RenderSpec()
         self._rng = rng
@@ -199,13 +237,35 @@ class RenderedCamera:
             poses[name] = p @ self._mount[name] if name in self._mount else p
         return poses
 
+    def _platform_box(self, true_tag_poses: Mapping[str, ArrayLike]
+                      ) -> tuple[float, NDArray[np.int32]] | None:
+        """Depth of the platform box's centre (m) and its outline in the image (the convex hull
+        of its eight projected corners, fixed point with 4 fractional bits), or None when
+        there is no platform to draw (none configured, its tag absent, or a corner behind the
+        camera)."""
+        if self._box is None or self._platform_tag not in true_tag_poses:
+            return None
+        t_cp = self._cw @ np.asarray(true_tag_poses[self._platform_tag], dtype=float) \
+            @ self._tag_in_platform  # ᶜT_p, the true platform pose
+        corners_c = self._box @ t_cp[:3, :3].T + t_cp[:3, 3]
+        if np.any(corners_c[:, 2] <= self.spec.min_depth):
+            return None
+        img, _ = cv2.projectPoints(corners_c, np.zeros(3), np.zeros(3), self.k_true,
+                                   self.dist_true)
+        hull = cv2.convexHull(np.round(img.reshape(-1, 2) * 16.0).astype(np.int32))
+        return float(corners_c[:, 2].mean()), hull
+
     def render(self, true_tag_poses: Mapping[str, ArrayLike]) -> NDArray[np.uint8]:
-        """A grayscale frame (H × W, uint8) of the tags at their true poses."""
+        """A grayscale frame (H × W, uint8) of the tags at their true poses, and of the
+        platform's body (an opaque box hiding what is behind it) when it is configured."""
         spec, r = self.spec, self.render_spec
         frame = np.full((spec.height, spec.width), float(r.background), dtype=np.float32)
         poses = self._true_poses(true_tag_poses)
         cos_max = math.cos(spec.max_view_angle)
         order = []
+        box_depth = self._platform_box(true_tag_poses)
+        if box_depth is not None:
+            order.append((box_depth[0], "", box_depth[1]))
         for name, pose in poses.items():
             t_ct = self._cw @ pose
             to_cam = -t_ct[:3, 3]
@@ -214,8 +274,13 @@ class RenderedCamera:
                 continue
             if t_ct[:3, 2] @ to_cam <= cos_max * np.linalg.norm(to_cam):
                 continue  # facing away or edge-on
+            if name == self._platform_tag and box_depth is not None:
+                depth = min(depth, box_depth[0] - 1e-6)  # on the box's face: drawn over it
             order.append((depth, name, t_ct))
-        for _, name, t_ct in sorted(order, reverse=True):  # far first
+        for _, name, t_ct in sorted(order, key=lambda o: o[0], reverse=True):  # far first
+            if not name:
+                cv2.fillConvexPoly(frame, t_ct, float(r.platform_gray), cv2.LINE_8, 4)
+                continue
             side = self._printed[name] * _CELLS_TOTAL / _CELLS_BLACK
             corners = _square(side)
             rvec, _ = cv2.Rodrigues(t_ct[:3, :3])

@@ -1,0 +1,226 @@
+"""The controller node's logic without ROS: messages in (as numbers), command out.
+
+:class:`ControllerCore` holds the latest value of every input, composes the tag poses into
+F_w, runs :class:`~cdprfollow.controller.SurfaceFollowingController` (the same code as the
+simulator's loop) at each control tick and passes its command through the
+:class:`~cdprfollow.ros2.watchdog.CommandWatchdog`. The node
+(:mod:`cdprfollow.ros2.controller_node`) only moves messages in and out and logs the events
+this class returns.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, Sequence
+
+import numpy as np
+
+from cdprfollow.controller import ControlOutput, Measurements, SurfaceFollowingController
+from cdprfollow.ros2.conversions import RangeStatus, TagComposer, range_reading
+from cdprfollow.ros2.latency import LatencyRecorder
+from cdprfollow.ros2.params import ControllerParams
+from cdprfollow.ros2.watchdog import CommandWatchdog, InputMonitor
+
+REJECTION_LOG_EVERY = 50
+"""After the first rejected message of an input, one log line per this many."""
+
+
+def _finite_list(a: Any) -> Any:
+    """JSON-ready list: non-finite numbers become None."""
+    if a is None:
+        return None
+    return [float(v) if math.isfinite(v) else None for v in np.asarray(a, dtype=float).ravel()]
+
+
+class ControllerCore:
+    """Inputs, controller and watchdog of the controller node.
+
+    Args:
+        scenario: the scenario whose nominal robot, sensor layout and controller
+            configuration are used (:func:`cdprfollow.experiment.build_experiment`'s belief).
+        params: the node's validated parameters.
+    """
+
+    def __init__(self, scenario: Any, params: ControllerParams) -> None:
+        from cdprfollow.experiment import controller_config, nominal_robot
+
+        self.params = params
+        period = 1.0 / params.control_rate
+        config = dataclasses.replace(controller_config(scenario), period=period)
+        positions = np.asarray(scenario.sensors.positions, dtype=float)
+        self.controller = SurfaceFollowingController(nominal_robot(scenario), positions,
+                                                     params.mp_tag_mounting, config)
+        self.n_sensors = positions.shape[0]
+        self.n_cables = self.controller.robot.exit_points.shape[0]
+        self.composer = TagComposer(params.reference_tag_pose)
+        topics = params.topics
+        ages = params.max_age
+        watched = {name: ages["distance"] for name in topics.distance_topics}
+        watched[topics.tag_topics["mp"]] = ages["mp_tag"]
+        watched[topics.tag_topics["reference"]] = ages["reference_tag"]
+        if topics.joint_states_topic:
+            watched[topics.joint_states_topic] = ages["joint_states"]
+        self.monitor = InputMonitor(watched)
+        self.watchdog = CommandWatchdog(self.n_cables, config.max_cable_velocity,
+                                        config.max_cable_acceleration, period)
+        self.latency = LatencyRecorder()
+        self.distances = np.full(self.n_sensors, np.nan)
+        self.tags_in_camera: dict[str, np.ndarray] = {}
+        self._tag_times: dict[str, float] = {}
+        self.tensions: np.ndarray | None = None
+        self.cable_lengths: np.ndarray | None = None
+        self._rejections: dict[str, int] = {}
+        self._joint_index: dict[tuple[str, ...], np.ndarray | None] = {}
+        self.active = False
+        self.start_time = 0.0
+        self.last_output: ControlOutput | None = None
+
+    # -- inputs -----------------------------------------------------------------------------
+
+    def _reject(self, topic: str, why: str) -> list[str]:
+        k = self._rejections.get(topic, 0) + 1
+        self._rejections[topic] = k
+        if k == 1 or k % REJECTION_LOG_EVERY == 0:
+            return [f"rejected a message on {topic}: {why} ({k} so far)"]
+        return []
+
+    def on_range(self, index: int, value: float, min_range: float, max_range: float,
+                 stamp: float, now: float) -> list[str]:
+        """A ``sensor_msgs/Range`` of sensor ``index`` (0-based); times in s."""
+        topic = self.params.topics.distance_topics[index]
+        distance, status = range_reading(value, min_range, max_range)
+        if status is RangeStatus.INVALID:
+            return self._reject(topic, "range is NaN")
+        self.distances[index] = distance  # NaN: no reading (REP 117), the controller holds
+        self.monitor.received(topic, now, stamp)
+        if self.active:
+            self.latency.reading(stamp, now)
+        return []
+
+    def on_tag(self, name: str, pose: np.ndarray | None, frame_id: str, stamp: float,
+               now: float) -> list[str]:
+        """A tag pose ᶜT_tag (None: the message had a non-finite number or a bad
+        quaternion) of tag ``name`` (``reference``, ``mp``, ``start``, ``target``)."""
+        topic = self.params.topics.tag_topics[name]
+        if pose is None:
+            return self._reject(topic, "pose with NaN/inf or a non-unit quaternion")
+        expected = self.params.topics.camera_frame
+        if expected and frame_id != expected:
+            return self._reject(topic, f"frame_id {frame_id!r}, expected {expected!r}")
+        self.tags_in_camera[name] = pose
+        self._tag_times[name] = min(stamp, now) if stamp > 0.0 else now
+        self.monitor.received(topic, now, stamp)
+        return []
+
+    def _joints(self, names: Sequence[str]) -> np.ndarray | None:
+        key = tuple(names)
+        if key not in self._joint_index:
+            lookup = {n: i for i, n in enumerate(names)}
+            wanted = self.params.topics.joint_names
+            self._joint_index[key] = (np.array([lookup[n] for n in wanted])
+                                      if all(n in lookup for n in wanted) else None)
+        return self._joint_index[key]
+
+    def on_joint_state(self, names: Sequence[str], positions: Sequence[float],
+                       efforts: Sequence[float], stamp: float, now: float) -> list[str]:
+        """A ``sensor_msgs/JointState``: winch positions and efforts by joint name."""
+        t = self.params.topics
+        topic = t.joint_states_topic
+        idx = self._joints(names)
+        if idx is None:
+            missing = [n for n in t.joint_names if n not in names]
+            return self._reject(topic, f"no joint {missing[0]!r}")
+        pos = np.asarray(positions, dtype=float)
+        eff = np.asarray(efforts, dtype=float)
+        lengths = pos[idx] / t.joint_scale + t.joint_length_offset if pos.size == len(names) \
+            else None
+        tensions = eff[idx] * t.effort_scale if eff.size == len(names) else None
+        if (lengths is not None and not np.isfinite(lengths).all()) or \
+                (tensions is not None and not np.isfinite(tensions).all()):
+            return self._reject(topic, "position or effort with NaN/inf")
+        self.cable_lengths, self.tensions = lengths, tensions
+        self.monitor.received(topic, now, stamp)
+        return []
+
+    # -- life cycle -------------------------------------------------------------------------
+
+    def activate(self, now: float) -> None:
+        """Start the controller's clock (t = 0 now) with a fresh plan."""
+        self.controller.reset()
+        self.start_time = now
+        self.active = True
+        self.latency.discard_pending()
+
+    def deactivate(self) -> list[np.ndarray]:
+        """Stop: the joint commands of the ramp to zero (the last one is zero)."""
+        self.active = False
+        self.latency.discard_pending()
+        ramp = self.watchdog.ramp_to_zero()
+        return [self.to_joints(u) for u in (ramp or [self.watchdog.output.copy()])]
+
+    def to_joints(self, cable_velocity: np.ndarray) -> np.ndarray:
+        """Joint velocities of cable velocities (m/s), in the order of ``joint_names``."""
+        return self.params.topics.joint_scale * cable_velocity
+
+    # -- the control tick -------------------------------------------------------------------
+
+    def _stale_reason(self, stale: dict[str, float]) -> str:
+        parts = []
+        for topic, age in stale.items():
+            bound = self.monitor.max_ages[topic]
+            parts.append(f"{topic} {'never received' if math.isinf(age) else f'stale (age {age:.2f} s'}"
+                         + ("" if math.isinf(age) else f" > {bound:g} s)"))
+        return "; ".join(parts)
+
+    def measurements(self, now: float) -> Measurements:
+        """What the controller receives at ``now`` (s): the latest value of every input."""
+        tags = self.composer.compose(self.tags_in_camera.get("reference"),
+                                     {k: v for k, v in self.tags_in_camera.items()
+                                      if k != "reference"})
+        bound = self.params.max_age["surface_tags"]
+        for name in ("start", "target"):
+            if name in tags and now - self._tag_times.get(name, -math.inf) > bound:
+                del tags[name]
+        return Measurements(time=now - self.start_time, distances=self.distances.copy(),
+                            tags=tags, tensions=None if self.tensions is None
+                            else self.tensions.copy(),
+                            cable_lengths=None if self.cable_lengths is None
+                            else self.cable_lengths.copy())
+
+    def tick(self, now: float) -> tuple[np.ndarray, dict[str, Any], list[str]]:
+        """One control tick at ``now`` (s).
+
+        Returns:
+            (joint commands in the order of ``joint_names``, the status, events to log).
+        """
+        stale = self.monitor.stale(now)
+        healthy = self.active and not stale
+        events: list[str] = []
+        out = None
+        if healthy:
+            if self.watchdog.stopping and not self.watchdog.at_zero:
+                pass  # resuming while still ramping down: the plan is kept
+            elif self.watchdog.stopping and self.last_output is not None:
+                self.controller.reset()  # stopped after moving: plan again from here
+            out = self.controller.update(self.measurements(now))
+            self.last_output = out
+        reason = "node inactive" if not self.active else self._stale_reason(stale)
+        u, ev = self.watchdog.step(out.cable_velocity if out is not None else None,
+                                   healthy, reason)
+        events += ev
+        status = {
+            "stamp": now, "t": now - self.start_time if self.active else None,
+            "phase": out.phase if out is not None else "stopped",
+            "healthy": healthy, "stopping": self.watchdog.stopping,
+            "stale": {k: (None if math.isinf(v) else v) for k, v in stale.items()},
+            "e1": _finite_list(out.e1) if out is not None else None,
+            "e2": _finite_list(out.e2) if out is not None else None,
+            "waypoint": (_finite_list(out.waypoint.position)
+                         if out is not None and out.waypoint is not None else None),
+            "platform_pose": (_finite_list(out.platform_pose)
+                              if out is not None and out.platform_pose is not None else None),
+            "saturation": float(out.saturation) if out is not None else 1.0,
+            "cable_velocity": _finite_list(u),
+        }
+        return self.to_joints(u), status, events

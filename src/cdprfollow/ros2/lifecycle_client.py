@@ -1,0 +1,71 @@
+"""Drive a managed node through its transitions (``lifecycle_msgs`` services).
+
+``cdpr-follow ros2 lifecycle NODE configure`` does what ``ros2 lifecycle set`` does, for
+installations without the ``ros2`` command line (the PyPI wheels).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState, GetState
+
+TRANSITIONS = {
+    "configure": Transition.TRANSITION_CONFIGURE,
+    "cleanup": Transition.TRANSITION_CLEANUP,
+    "activate": Transition.TRANSITION_ACTIVATE,
+    "deactivate": Transition.TRANSITION_DEACTIVATE,
+    "shutdown": Transition.TRANSITION_ACTIVE_SHUTDOWN,
+}
+"""Transition names → ids (``shutdown`` from any primary state is resolved at call time)."""
+
+_SHUTDOWN_FROM = {"unconfigured": Transition.TRANSITION_UNCONFIGURED_SHUTDOWN,
+                  "inactive": Transition.TRANSITION_INACTIVE_SHUTDOWN,
+                  "active": Transition.TRANSITION_ACTIVE_SHUTDOWN}
+
+
+def _call(node: Any, client: Any, request: Any, timeout: float) -> Any:
+    import rclpy
+
+    if not client.wait_for_service(timeout_sec=timeout):
+        raise TimeoutError(f"service {client.srv_name} not available after {timeout:g} s")
+    future = client.call_async(request)
+    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
+    if not future.done():
+        raise TimeoutError(f"service {client.srv_name} did not answer within {timeout:g} s")
+    return future.result()
+
+
+def get_state(node: Any, target: str, timeout: float = 10.0) -> str:
+    """The primary state label (``unconfigured``, ``inactive``, ``active``, ...) of
+    ``target`` (a node name, e.g. ``/cdpr_follow_controller``)."""
+    client = node.create_client(GetState, f"{target}/get_state")
+    try:
+        return _call(node, client, GetState.Request(), timeout).current_state.label
+    finally:
+        node.destroy_client(client)
+
+
+def change_state(node: Any, target: str, transition: str, timeout: float = 10.0) -> bool:
+    """Ask ``target`` to take ``transition``; True when it succeeded.
+
+    Args:
+        node: a node of ours to call the service from.
+        target: the managed node's fully qualified name.
+        transition: a key of :data:`TRANSITIONS`.
+        timeout: seconds to wait for the service and its answer.
+    """
+    if transition not in TRANSITIONS:
+        raise ValueError(f"transition: expected one of {', '.join(TRANSITIONS)}, "
+                         f"got {transition!r}")
+    tid = TRANSITIONS[transition]
+    if transition == "shutdown":
+        tid = _SHUTDOWN_FROM.get(get_state(node, target, timeout), tid)
+    client = node.create_client(ChangeState, f"{target}/change_state")
+    try:
+        request = ChangeState.Request()
+        request.transition.id = tid
+        return bool(_call(node, client, request, timeout).success)
+    finally:
+        node.destroy_client(client)
