@@ -27,8 +27,8 @@ EXACT = 1e-12
 # Camera in front of the 1.2 m cell looking down into it; the target tag on the panel, its
 # normal tilted 20° about x_w towards −y (towards the camera); the platform s* = 0.2 m above
 # it, parallel to it; the 64 mm tag on the platform's side face that looks at the camera.
-EYE = (0.6, -0.75, 0.85)
-LOOK = (0.6, 0.55, 0.25)
+EYE = (-0.15, -0.65, 0.85)  # the built-in scenario's camera
+LOOK = (0.5, 0.45, 0.2)
 PAPER_OFFSETS_MM = np.array([35.0, 50.0, 36.0])  # §III-C, Fig. 8
 # ᵖT_tag of the MP tag: at (0, 0.09, −0.075) m, z_tag = +y_p, x_tag = x_p (so y_tag = −z_p).
 MOUNT = make_pose(np.column_stack([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]),
@@ -88,16 +88,17 @@ def facing_tag(position, view_angle: float = 0.0, axis=(1.0, 0.0, 0.0)) -> np.nd
 
 
 def test_look_at_axes() -> None:
-    pose = look_at(EYE, LOOK)
+    eye, look = (0.6, -0.75, 0.85), (0.6, 0.55, 0.25)  # straight ahead along +y_w
+    pose = look_at(eye, look)
     r = pose[:3, :3]
     assert is_rotation(r)
-    forward = np.subtract(LOOK, EYE) / np.linalg.norm(np.subtract(LOOK, EYE))
+    forward = np.subtract(look, eye) / np.linalg.norm(np.subtract(look, eye))
     np.testing.assert_allclose(r[:, 2], forward, atol=EXACT)
     np.testing.assert_allclose(r[:, 0], [1.0, 0.0, 0.0], atol=EXACT)  # right = +x_w here
     assert r[2, 1] < 0.0  # y_c points down in the world
-    np.testing.assert_allclose(pose[:3, 3], EYE, atol=EXACT)
+    np.testing.assert_allclose(pose[:3, 3], eye, atol=EXACT)
     with pytest.raises(ModelError, match="eye and target"):
-        look_at(EYE, EYE)
+        look_at(eye, eye)
     with pytest.raises(ModelError, match="parallel"):
         look_at((0.0, 0.0, 1.0), (0.0, 0.0, 0.0))
 
@@ -408,9 +409,11 @@ def test_missing_unknown_and_bad_poses() -> None:
 def test_calibration_matches_the_papers_offsets() -> None:
     """Over 200 draws, the platform position error in the target frame has the paper's order.
 
-    The paper's (35, 50, 36) mm are one run's offsets (Fig. 8); the brief's window is a factor
-    1.6 per axis (the sampling error of an RMS over 200 draws is 1/√400 = 5 %, far inside it)
-    and a norm of 40–90 mm. The depth direction of the camera must be the worst one.
+    The paper's (35, 50, 36) mm are one run's offsets (Fig. 8); the window is a factor 1.6 per
+    axis (the sampling error of an RMS over 200 draws is 1/√400 = 5 %, far inside it) and a
+    norm of 40–90 mm (e_p = 50 mm, σ_v = 70 mm). The depth direction of the camera must be
+    the worst one. The defaults are the rendered pipeline's calibration errors, and the model
+    agrees with that pipeline (tests/test_rendered_camera.py).
     """
     target, platform = paper_scene()
     rel_true = (se3_inv(target) @ platform)[:3, 3]
@@ -432,12 +435,13 @@ def test_calibration_matches_the_papers_offsets() -> None:
 
 
 def test_noise_is_small_against_the_bias_in_the_paper_scene() -> None:
-    # Within one run, frames scatter by a few mm around an offset of tens of mm.
+    # Within one run, frames scatter by a few mm per axis (the paper's Fig. 7a: ≲ 10 mm)
+    # around an offset of tens of mm.
     target, platform = paper_scene()
     cam = paper_camera(21)
     rel = np.array([platform_in_target_frame(observe_scene(cam, target, platform))[:3, 3]
                     for _ in range(300)])
-    assert np.linalg.norm(rel.std(axis=0)) < 0.010
+    assert np.all(rel.std(axis=0) < 0.010), rel.std(axis=0)
 
 
 # ---------------------------------------------------------------------------- validation

@@ -141,3 +141,56 @@ def test_camera_accuracy_command(tmp_path) -> None:
     assert len(lines) == 1 + 2 * 2 * 2  # header, 2 models × 2 distances × 2 angles
     assert (out / "camera_accuracy.png").stat().st_size > 0
     assert main(["camera-accuracy", "--out", str(out), "--models", "magic"]) == 2
+
+
+def test_the_platform_hides_the_tags_behind_it() -> None:
+    """A world tag straight behind the platform's box (on the line of sight) is not detected;
+    the platform's own tag, on the box's face, still is."""
+    size = (0.18, 0.18, 0.15)
+    mounting = make_pose(np.column_stack([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]),
+                         [0.0, 0.09, -0.075])  # on the +y_p face, z_tag = +y_p
+    # the platform level (z_p down), its tag facing −y_w, i.e. towards the camera
+    platform = make_pose(np.diag([1.0, -1.0, -1.0]), [0.0, -0.45, 0.1])
+    target = tag_facing_camera([0.0, 0.0, 0.0], tilt_deg=45.0)
+    spec, render = perfect_spec(), RenderSpec(noise_std=0.0)
+    line = CAMERA[:3, 3] + 0.65 * (target[:3, 3] - CAMERA[:3, 3])
+    assert abs(line[1] - platform[1, 3]) < 0.09 and 0.1 < line[2] < 0.25  # inside the box
+
+    def seen(with_platform: bool) -> set[str]:
+        kwargs = {"platform_size": size, "platform_mounting": mounting} if with_platform else {}
+        cam = RenderedCamera(spec, [TagSpec("target", 0.08), TagSpec("mp", 0.064, True)],
+                             np.random.default_rng(0), REFERENCE, render=render, **kwargs)
+        return set(cam.observe({"target": target, "mp": platform @ mounting}))
+
+    assert seen(False) >= {"target", "mp"}
+    assert "target" not in seen(True) and "mp" in seen(True)
+    with pytest.raises(ModelError, match="both"):
+        RenderedCamera(spec, [], np.random.default_rng(0), REFERENCE, platform_size=size)
+
+
+def test_both_models_agree_per_axis_on_the_default_scene() -> None:
+    """Default calibration errors, the built-in scene at the end of the path (tags 1.5–1.75 m
+    away): per camera axis, the RMS over calibration draws of the platform position error of
+    the two models agree within a factor 2.5, and both have their worst axis along the depth
+    (the paper's "worse along the optical axis"). 40 draws: an RMS is known to ±11 %."""
+    from cdprfollow.experiment import build_camera, build_experiment, mp_tag_mounting
+    from cdprfollow.scenario import load_scenario
+    from cdprfollow.trajectory import target_pose_from_tag
+
+    rms = {}
+    for model in ("statistical", "rendered"):
+        s = load_scenario("acrobot", [f"camera.model={model}"])
+        world = build_experiment(s).world
+        mount = mp_tag_mounting(s)
+        platform = target_pose_from_tag(world.tag_poses["target"], s.task.desired_distance)
+        r_wc = world.camera.spec.pose[:3, :3]
+        errs = []
+        for seed in range(40):
+            cam = build_camera(s, world.camera.spec, world.surface,
+                               np.random.default_rng(1000 + seed))
+            est = cam.observe({**world.tag_poses, "mp": platform @ mount})["mp"] @ se3_inv(mount)
+            errs.append(r_wc.T @ (est[:3, 3] - platform[:3, 3]))
+        rms[model] = np.sqrt(np.mean(np.square(errs), axis=0))
+        assert np.argmax(rms[model]) == 2, (model, rms[model])
+    ratio = rms["statistical"] / rms["rendered"]
+    assert np.all(ratio < 2.5) and np.all(ratio > 1 / 2.5), (rms, ratio)

@@ -28,8 +28,11 @@ class InfeasibleError(CdprFollowError, RuntimeError):
     """A pose or path cannot be held with cable tensions within their limits."""
 
 
-class RunInterrupted(CdprFollowError, RuntimeError):
+class RunInterrupted(KeyboardInterrupt):
     """A run was stopped by SIGINT or SIGTERM; what it had written is kept.
+
+    Like :class:`KeyboardInterrupt` it is not an :class:`Exception`, so no ``except
+    Exception`` (nor the controller's handling of :class:`CdprFollowError`) swallows it.
 
     Attributes:
         signal_number: the signal received.

@@ -117,7 +117,7 @@ def compute_metrics(log: RunLog, sensors: DistanceSensorArray, surface: Surface,
     t = log["t"]
     phase = log["phase"]
     e1 = log["e1"]
-    e1max = np.nanmax(np.abs(e1), axis=1) if e1.size else np.array([])
+    e1max = np.fmax.reduce(np.abs(e1), axis=1) if e1.size else np.array([])  # NaN: all NaN
     dist_err = log["dist_err"]
     tilt = log["tilt"]
     active = np.isfinite(e1max)

@@ -323,8 +323,9 @@ def run_replay(log_path: str | Path, out_dir: str | Path | None = None, *,
         overrides: ``KEY=VALUE`` scenario overrides (``control.*``, ``task.*``, …).
         hold: forward-fill missing (NaN) measurements from earlier rows.
         period: resample to controller ticks every ``period`` s (implies ``hold``).
-        tag_poses: fixed ʷT_tag of ``"start"``/``"target"`` for logs without those columns
-            (default: the scenario's tags on its surface).
+        tag_poses: fixed ʷT_tag of ``"start"``/``"target"`` for logs without those columns;
+            without them, no start tag (the controller holds where the platform is) and the
+            scenario's target tag on its surface.
         force: overwrite an output directory that already holds a replay.
         make_figures: draw the figures and the report (needs ``out_dir``).
 
@@ -361,15 +362,19 @@ def run_replay(log_path: str | Path, out_dir: str | Path | None = None, *,
                                       for k, v in rec.tag_stamps.items()},
                           notes=rec.notes + ["missing measurements held from earlier rows"])
     fixed: dict[str, np.ndarray] = {}
-    missing_tags = [k for k in ("start", "target") if k not in rec.tags]
-    if missing_tags:
-        given = tag_poses or {}
-        from_scenario = scenario_tags(s)
-        for k in missing_tags:
-            fixed[k] = np.asarray(given[k], float) if k in given else from_scenario[k]
-            rec.notes.append(f"{k} tag: not in the log, "
-                             + ("as given" if k in given else f"scenario's tags.{k} on its "
-                                                              f"surface"))
+    given = tag_poses or {}
+    for k in ("start", "target"):
+        if k in rec.tags:
+            continue
+        if k in given:
+            fixed[k] = np.asarray(given[k], dtype=float)
+            rec.notes.append(f"{k} tag: not in the log, as given")
+        elif k == "target":
+            # the start tag is optional (the controller then holds where the platform is);
+            # the target is needed for the path: the scenario's, on its surface
+            fixed[k] = scenario_tags(s)[k]
+            rec.notes.append("target tag: not in the log, the scenario's tags.target on its "
+                             "surface")
     k_ticks = rec.t.size
     commands = np.zeros((k_ticks, m))
     e1 = np.full((k_ticks, n), np.nan)

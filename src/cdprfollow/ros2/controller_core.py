@@ -22,6 +22,8 @@ from cdprfollow.ros2.latency import LatencyRecorder
 from cdprfollow.ros2.params import ControllerParams
 from cdprfollow.ros2.watchdog import CommandWatchdog, InputMonitor
 
+_MEASUREMENT_FIELDS = {f.name for f in dataclasses.fields(Measurements)}
+
 REJECTION_LOG_EVERY = 50
 """After the first rejected message of an input, one log line per this many."""
 
@@ -66,11 +68,12 @@ class ControllerCore:
                                         config.max_cable_acceleration, period)
         self.latency = LatencyRecorder()
         self.distances = np.full(self.n_sensors, np.nan)
+        self._distance_times = np.full(self.n_sensors, -np.inf)
         self.tags_in_camera: dict[str, np.ndarray] = {}
         self._tag_times: dict[str, float] = {}
         self.tensions: np.ndarray | None = None
         self.cable_lengths: np.ndarray | None = None
-        self._rejections: dict[str, int] = {}
+        self._rejections: dict[tuple[str, str], int] = {}
         self._joint_index: dict[tuple[str, ...], np.ndarray | None] = {}
         self.active = False
         self.start_time = 0.0
@@ -79,8 +82,8 @@ class ControllerCore:
     # -- inputs -----------------------------------------------------------------------------
 
     def _reject(self, topic: str, why: str) -> list[str]:
-        k = self._rejections.get(topic, 0) + 1
-        self._rejections[topic] = k
+        k = self._rejections.get((topic, why), 0) + 1
+        self._rejections[(topic, why)] = k
         if k == 1 or k % REJECTION_LOG_EVERY == 0:
             return [f"rejected a message on {topic}: {why} ({k} so far)"]
         return []
@@ -93,6 +96,7 @@ class ControllerCore:
         if status is RangeStatus.INVALID:
             return self._reject(topic, "range is NaN")
         self.distances[index] = distance  # NaN: no reading (REP 117), the controller holds
+        self._distance_times[index] = min(stamp, now) if stamp > 0.0 else now
         self.monitor.received(topic, now, stamp)
         if self.active:
             self.latency.reading(stamp, now)
@@ -182,11 +186,17 @@ class ControllerCore:
         for name in ("start", "target"):
             if name in tags and now - self._tag_times.get(name, -math.inf) > bound:
                 del tags[name]
+        extra: dict[str, Any] = {}
+        if _MEASUREMENT_FIELDS >= {"distance_stamps", "tag_stamps"}:
+            # when each input was measured, on the controller's clock
+            extra["distance_stamps"] = self._distance_times - self.start_time
+            extra["tag_stamps"] = {name: self._tag_times[name] - self.start_time
+                                   for name in tags}
         return Measurements(time=now - self.start_time, distances=self.distances.copy(),
                             tags=tags, tensions=None if self.tensions is None
                             else self.tensions.copy(),
                             cable_lengths=None if self.cable_lengths is None
-                            else self.cable_lengths.copy())
+                            else self.cable_lengths.copy(), **extra)
 
     def tick(self, now: float) -> tuple[np.ndarray, dict[str, Any], list[str]]:
         """One control tick at ``now`` (s).
@@ -205,6 +215,8 @@ class ControllerCore:
                 self.controller.reset()  # stopped after moving: plan again from here
             out = self.controller.update(self.measurements(now))
             self.last_output = out
+            for event in getattr(out, "events", ()):  # the controller's own decisions
+                events.append(f"controller: {getattr(event, 'message', event)}")
         reason = "node inactive" if not self.active else self._stale_reason(stale)
         u, ev = self.watchdog.step(out.cable_velocity if out is not None else None,
                                    healthy, reason)

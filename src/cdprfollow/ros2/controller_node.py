@@ -62,11 +62,13 @@ class ControllerNode(LifecycleNode):
         """The node clock (s): system time, or /clock with use_sim_time."""
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def _log_events(self, events: list[str], level: str = "warning") -> None:
+    def _log_events(self, events: list[str]) -> None:
         log = self.get_logger()
-        for e in events:
-            (log.info if e.startswith("watchdog: inputs fresh") or e.endswith("holding")
-             else getattr(log, level))(e)
+        for e in events:  # one call site per severity (rclpy's logger requires it)
+            if e.startswith("watchdog: inputs fresh") or e.endswith("holding"):
+                log.info(e)
+            else:
+                log.warning(e)
 
     def _publish_command(self, values: Any) -> None:
         assert self.core is not None

@@ -26,12 +26,18 @@ _SHUTDOWN_FROM = {"unconfigured": Transition.TRANSITION_UNCONFIGURED_SHUTDOWN,
 
 
 def _call(node: Any, client: Any, request: Any, timeout: float) -> Any:
-    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
 
     if not client.wait_for_service(timeout_sec=timeout):
         raise TimeoutError(f"service {client.srv_name} not available after {timeout:g} s")
     future = client.call_async(request)
-    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        executor.spin_until_future_complete(future, timeout_sec=timeout)
+    finally:
+        executor.remove_node(node)
+        executor.shutdown()
     if not future.done():
         raise TimeoutError(f"service {client.srv_name} did not answer within {timeout:g} s")
     return future.result()

@@ -137,7 +137,7 @@ class SimNode(Node):
         dt = p.step_period
         target = self.now() - self._zero
         steps = 0
-        while self.core.t + 0.5 * dt <= target and steps < MAX_CATCH_UP_STEPS:
+        while self.core.t + dt <= target + 1e-6 and steps < MAX_CATCH_UP_STEPS:
             self.core.advance(dt)
             if not self.core.running:
                 self.core.t += dt  # idle: the clock runs for the sampling, the world is still

@@ -76,7 +76,13 @@ class RenderSpec:
         reference_rotation_std: error of the reference tag's offline pose in F_w, rotation
             per axis (rad); 1°: its yaw set by eye against the frame's edges (it lies flat).
         ambiguity_ratio: IPPE's two solutions count as ambiguous when their reprojection
-            errors are within this ratio.
+            errors are within this ratio; then the one closer to the tag's previous estimate
+            is kept. The first time a tag is seen, the one whose normal is closer to its
+            expected direction is kept whatever the errors (face up for world tags, as on a
+            level platform for the platform tag): on ≈ 25 px tags the wrong solution's
+            reprojection error is often within 1.5× of the right one's and can be 20× *lower*
+            (measured on the default scene: 0.01 px against 0.2 px), so by default (∞) the
+            previous estimate always decides, as a tracker does.
     """
 
     true_distortion: float = -0.1
@@ -87,7 +93,7 @@ class RenderSpec:
     background: int = 150
     reference_position_std: float = 5e-3
     reference_rotation_std: float = math.radians(1.0)
-    ambiguity_ratio: float = 1.5
+    ambiguity_ratio: float = math.inf
 
     def __post_init__(self) -> None:
         for name in ("noise_std", "blur_sigma", "reference_position_std",
@@ -210,6 +216,15 @@ class RenderedCamera:
         self._bitmap_corners = np.array([[-0.5, -0.5], [side, -0.5], [side, side], [-0.5, side]],
                                         dtype=np.float32)
         self._cw = se3_inv(spec.pose)
+        # Expected tag normals in F_c, only to choose between IPPE's two solutions the first
+        # time a tag is seen (they differ by about twice the viewing angle, ≈ 90° at 45°): the
+        # camera's installation orientation (known to a few degrees), the tags lying face up,
+        # the platform's tag on a level platform.
+        normals = {n: np.array([0.0, 0.0, 1.0]) for n in self._specs}
+        if self._tag_in_platform is not None:
+            level = np.diag([1.0, -1.0, -1.0])  # ʷR_p of a level platform (z_p down)
+            normals[platform_tag] = level @ se3_inv(self._tag_in_platform)[:3, 2]
+        self._expected_normal_c = {n: self._cw[:3, :3] @ v for n, v in normals.items()}
         self._wc_est: Array | None = None
         self._previous: dict[str, Array] = {}
         dictionary = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
@@ -344,11 +359,14 @@ class RenderedCamera:
             rot, _ = cv2.Rodrigues(rv)
             cands.append(make_pose(rot, tv.ravel()))
         best = int(np.argmin(errs))
-        if len(cands) == 2 and errs[1 - best] <= self.render_spec.ambiguity_ratio * errs[best] \
-                and name in self._previous:
-            prev = self._previous[name]
-            dist = [np.linalg.norm(c[:3, :3] - prev[:3, :3]) for c in cands]
-            best = int(np.argmin(dist))
+        if len(cands) == 2 and name not in self._previous:
+            # First sight: the solution whose normal is closer to the expected one (the two
+            # differ by ≈ 2φ, the expected normal is within ≈ 30° of the true one).
+            expected = self._expected_normal_c[name]
+            best = int(np.argmax([float(c[:3, 2] @ expected) for c in cands]))
+        elif len(cands) == 2 and errs[1 - best] <= self.render_spec.ambiguity_ratio * errs[best]:
+            prev = self._previous[name]  # the tag moves little between frames
+            best = int(np.argmin([np.linalg.norm(c[:3, :3] - prev[:3, :3]) for c in cands]))
         return cands[best]
 
     def observe(self, true_tag_poses: Mapping[str, ArrayLike]) -> dict[str, Array]:

@@ -1,0 +1,125 @@
+"""run.mcap: read back with the `mcap` reader — channels, schemas, counts, timestamps, content."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip("foxglove", reason="needs the foxglove extra (Foxglove SDK)")
+reader_mod = pytest.importorskip("mcap.reader", reason="needs the mcap package")
+
+from cdprfollow import foxglove_log  # noqa: E402
+from cdprfollow.experiment import run_experiment  # noqa: E402
+from cdprfollow.scenario import load_scenario  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("mcap_run")
+    result = run_experiment(load_scenario("acrobot", ["simulation.duration=6",
+                                                          "trajectory.start_time=2"]), out,
+                            make_figures=False)
+    return result, out
+
+
+def _read(path):
+    with open(path, "rb") as f:
+        r = reader_mod.make_reader(f)
+        summary = r.get_summary()
+        messages = [(ch.topic, msg.log_time, msg.data) for _, ch, msg in r.iter_messages()]
+        metadata = {m.name: m.metadata for m in r.iter_metadata()}
+    return summary, messages, metadata
+
+
+def test_channels_schemas_and_counts(run) -> None:
+    result, out = run
+    summary, messages, metadata = _read(out / "run.mcap")
+    ticks = len(result.log)
+    assert ticks == 61
+    by_topic = {ch.topic: ch for ch in summary.channels.values()}
+    assert set(by_topic) == set(foxglove_log.TOPICS)
+    for topic, schema_name in foxglove_log.TOPICS.items():
+        ch = by_topic[topic]
+        schema = summary.schemas[ch.schema_id]
+        assert schema.name == schema_name
+        if topic in foxglove_log.SERIES_TOPICS:
+            assert (ch.message_encoding, schema.encoding) == ("json", "jsonschema")
+            assert json.loads(schema.data)["type"] == "object"
+        else:
+            assert (ch.message_encoding, schema.encoding) == ("protobuf", "protobuf")
+        n = summary.statistics.channel_message_counts[ch.id]
+        expected = (math.floor(6.0 / foxglove_log.STATIC_PERIOD + 1e-9) + 1
+                    if topic == "/scene/static" else ticks)
+        assert n == expected, topic
+    assert summary.statistics.message_count == len(messages)
+    assert metadata["run"]["scenario"] == "acrobot"
+    assert "platform" in json.loads(metadata["run"]["frames"])
+
+
+def test_timestamps_are_the_simulated_time(run) -> None:
+    result, out = run
+    summary, messages, _ = _read(out / "run.mcap")
+    t_ns = np.round(result.log["t"] * 1e9).astype(np.int64)
+    assert summary.statistics.message_start_time == 0
+    assert summary.statistics.message_end_time == t_ns[-1] == 6_000_000_000
+    for topic in ("/tf", "/errors", "/scene/robot"):
+        times = [lt for tp, lt, _ in messages if tp == topic]
+        np.testing.assert_array_equal(times, t_ns)
+
+
+def test_time_series_match_the_log(run) -> None:
+    result, out = run
+    _, messages, _ = _read(out / "run.mcap")
+    log = result.log
+    errors = [json.loads(d) for tp, _, d in messages if tp == "/errors"]
+    commands = [json.loads(d) for tp, _, d in messages if tp == "/commands"]
+    tensions = [json.loads(d) for tp, _, d in messages if tp == "/tensions"]
+    distances = [json.loads(d) for tp, _, d in messages if tp == "/distances"]
+    k = len(errors) - 1
+    np.testing.assert_allclose(errors[k]["e1"], log["e1"][k], rtol=1e-12)
+    np.testing.assert_allclose(errors[k]["e2"], log["e2"][k], rtol=1e-12)
+    np.testing.assert_allclose(commands[k]["cable_velocity"], log["u"][k], rtol=1e-12)
+    np.testing.assert_allclose(tensions[k]["tension"], log["tension"][k], rtol=1e-12)
+    np.testing.assert_allclose(distances[k]["measured"], log["s"][k], rtol=1e-12)
+    assert errors[k]["phase"] in ("hold", "path", "arrived", "degraded")
+    assert errors[0]["phase"] in ("waiting", "hold")
+    # NaN (no reading yet, no waypoint) is written as JSON null, never as a bare NaN
+    assert all("NaN" not in d.decode() for tp, _, d in messages if tp in
+               foxglove_log.SERIES_TOPICS)
+
+
+def test_tension_colours_go_green_to_red() -> None:
+    assert foxglove_log.tension_color(0.0, 0.0, 80.0) == (0.0, 1.0, 0.1)
+    assert foxglove_log.tension_color(80.0, 0.0, 80.0) == (1.0, 0.0, 0.1)
+    r, g, _ = foxglove_log.tension_color(40.0, 0.0, 80.0)
+    assert r == g == 1.0  # yellow halfway
+    assert foxglove_log.tension_color(200.0, 0.0, 80.0) == (1.0, 0.0, 0.1)  # clipped
+    assert foxglove_log.tension_color(float("nan"), 0.0, 80.0) == (0.6, 0.6, 0.6)
+
+
+def test_scene_holds_the_robot_surface_and_path(run) -> None:
+    result, _ = run
+    scene = foxglove_log.experiment_scene(result.experiment,
+                                          foxglove_log.planned_path(result.log))
+    assert scene.exit_points.shape == (8, 3)
+    vertices, indices = scene.surface_mesh
+    assert indices.size % 3 == 0 and indices.max() < len(vertices)
+    # the mesh is the surface: heights at the vertices are the true surface's
+    h = result.experiment.world.surface.height(vertices[:10, 0], vertices[:10, 1])
+    np.testing.assert_allclose(vertices[:10, 2], h)
+    assert scene.path is not None and scene.path.shape[1] == 3
+    centre, size = scene.platform_box
+    np.testing.assert_allclose(size, [0.18, 0.18, 0.15], atol=0.01)
+
+
+def test_without_the_sdk_the_run_says_so(run, tmp_path, monkeypatch) -> None:
+    result, _ = run
+    stale = tmp_path / "run.mcap"
+    stale.write_bytes(b"old")
+    monkeypatch.setattr(foxglove_log, "available", lambda: False)
+    line = foxglove_log.run_mcap(result.experiment, result.log, tmp_path)
+    assert not stale.exists()
+    assert "not installed" in line and "cdpr-follow[foxglove]" in line

@@ -1,0 +1,267 @@
+"""The ROS 2 interface's logic, without ROS: parameters, REP 117, tags, watchdog, cores."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from cdprfollow import spatial
+from cdprfollow.ros2.controller_core import ControllerCore
+from cdprfollow.ros2.conversions import (RangeStatus, TagComposer, pose_from_numbers,
+                                         pose_to_numbers, range_reading, range_value)
+from cdprfollow.ros2.latency import LatencyRecorder, summarise
+from cdprfollow.ros2.params import (ParameterError, controller_defaults, sim_defaults,
+                                    validate_controller, validate_sim)
+from cdprfollow.ros2.sim_core import Schedule, SimCore
+from cdprfollow.ros2.watchdog import CommandWatchdog, InputMonitor, rate_limit
+from cdprfollow.scenario import load_scenario
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario("acrobot")
+
+
+# -- parameters ---------------------------------------------------------------------------------
+
+
+def test_default_parameters_validate(scenario) -> None:
+    p = validate_controller(controller_defaults(scenario), 3)
+    assert p.control_rate == pytest.approx(10.0)
+    assert len(p.topics.distance_topics) == 3
+    assert p.topics.command_topic == "cable_velocity_controller/commands"
+    assert spatial.is_rotation(p.reference_tag_pose[:3, :3], tol=1e-9)
+    s = validate_sim(sim_defaults(scenario), 3)
+    assert s.duration == pytest.approx(26.0)
+
+
+@pytest.mark.parametrize("name, value, words", [
+    ("distance_topics", ["a", "b"], "expected 3 names"),
+    ("distance_topics", ["a", "a", "b"], "distinct"),
+    ("control_rate", -10.0, "> 0"),
+    ("control_rate", math.nan, "finite"),
+    ("control_rate", "fast", "a number"),
+    ("max_age.distance", 0.0, "> 0"),
+    ("max_age.mp_tag", math.inf, "finite"),
+    ("tag_message_type", "Pose", "PoseStamped"),
+    ("command_topic", "", "non-empty"),
+    ("joint_names", ["j"] * 8, "distinct"),
+    ("joint_scale", [1.0] * 7, "expected 8 numbers"),
+    ("joint_scale", [0.0] * 8, "non-zero"),
+    ("reference_tag_pose", [0.0] * 7, "unit quaternion"),
+    ("mp_tag_mounting", [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, math.nan], "finite"),
+    ("autostart", "yes", "true or false"),
+])
+def test_bad_parameter_is_named_in_one_line(scenario, name, value, words) -> None:
+    values = controller_defaults(scenario)
+    values[name] = value
+    with pytest.raises(ParameterError) as info:
+        validate_controller(values, 3)
+    msg = str(info.value)
+    assert msg.startswith(f"{name}: ") and words in msg and "\n" not in msg
+
+
+def test_bad_sim_parameter(scenario) -> None:
+    values = sim_defaults(scenario)
+    values["step_period"] = -0.01
+    with pytest.raises(ParameterError, match=r"^step_period: "):
+        validate_sim(values, 3)
+
+
+# -- conversions ------------------------------------------------------------------------------
+
+
+def test_rep117_ranges() -> None:
+    assert range_reading(0.21, 0.03, 0.4) == (0.21, RangeStatus.VALID)
+    for v in (math.inf, -math.inf):
+        d, status = range_reading(v, 0.03, 0.4)
+        assert math.isnan(d) and status is RangeStatus.NO_READING
+    d, status = range_reading(math.nan, 0.03, 0.4)
+    assert math.isnan(d) and status is RangeStatus.INVALID
+    assert range_reading(0.5, 0.03, 0.4)[1] is RangeStatus.NO_READING  # outside the window
+    assert range_reading(0.5, 0.0, 0.0) == (0.5, RangeStatus.VALID)    # no window given
+    assert range_value(0.2, 0.2, 0.03) == 0.2
+    assert range_value(math.nan, 0.01, 0.03) == -math.inf  # too close
+    assert range_value(math.nan, math.nan, 0.03) == math.inf  # no echo
+    assert range_value(math.nan, 0.6, 0.03) == math.inf  # too far
+
+
+def test_pose_numbers_round_trip_and_rejections() -> None:
+    rng = np.random.default_rng(3)
+    pose = spatial.make_pose(spatial.so3_exp(rng.normal(size=3)), rng.normal(size=3))
+    p, q = pose_to_numbers(pose)
+    assert np.allclose(pose_from_numbers(p, q), pose, atol=1e-12)
+    assert pose_from_numbers(p, [0.0, 0.0, 0.0, 0.0]) is None
+    assert pose_from_numbers([math.nan, 0, 0], q) is None
+
+
+def test_tags_compose_through_the_reference_tag() -> None:
+    rng = np.random.default_rng(7)
+
+    def random_pose():
+        return spatial.make_pose(spatial.so3_exp(rng.normal(size=3)), rng.normal(size=3))
+
+    w_ref, w_cam = random_pose(), random_pose()
+    tags_w = {"mp": random_pose(), "target": random_pose()}
+    composer = TagComposer(w_ref)
+    tags_c = composer.to_camera(w_cam, tags_w)
+    # what a detector would give: ᶜT = (ʷT_c)⁻¹ ʷT
+    assert np.allclose(tags_c["reference"], spatial.se3_inv(w_cam) @ w_ref)
+    assert np.allclose(composer.camera_in_world(tags_c["reference"]), w_cam)
+    back = composer.compose(tags_c["reference"], {k: v for k, v in tags_c.items()
+                                                  if k != "reference"})
+    for name, pose in tags_w.items():
+        assert np.allclose(back[name], pose, atol=1e-12)
+    assert composer.compose(None, tags_c) == {}
+
+
+# -- watchdog -----------------------------------------------------------------------------------
+
+
+def test_input_monitor_ages() -> None:
+    m = InputMonitor({"a": 0.3, "b": 1.0})
+    assert set(m.stale(0.0)) == {"a", "b"}
+    m.received("a", now=10.0, stamp=9.9)
+    m.received("b", now=10.0, stamp=11.0)  # a stamp in the future counts from the arrival
+    assert m.age("a", 10.0) == pytest.approx(0.1)
+    assert m.stale(10.1) == {}
+    assert set(m.stale(10.25)) == {"a"}
+    m.received("a", now=10.3, stamp=0.0)  # no stamp: the arrival
+    assert m.stale(10.5) == {}
+
+
+def test_watchdog_ramps_to_zero_within_the_acceleration_limit_then_holds() -> None:
+    wd = CommandWatchdog(8, max_velocity=0.1, max_acceleration=0.5, period=0.1)
+    command = np.linspace(-0.08, 0.1, 8)
+    out = np.zeros(8)
+    for _ in range(5):
+        new, _ = wd.step(command, healthy=True)
+        assert np.abs(new - out).max() <= 0.05 + 1e-12
+        out = new
+    assert np.allclose(out, command)
+    outputs, events = [], []
+    for _ in range(10):
+        new, ev = wd.step(command, healthy=False, reason="sensors/range_2 stale")
+        events += ev
+        assert np.abs(new - out).max() <= 0.05 + 1e-12
+        outputs.append(new)
+        out = new
+    assert not np.any(outputs[-1]) and all(not np.any(o) for o in outputs[2:])
+    assert "sensors/range_2 stale" in events[0] and events[-1].endswith("holding")
+    # a NaN command is never passed on
+    new, ev = wd.step(np.full(8, np.nan), healthy=True)
+    assert not np.any(new)
+    # resume: ramped again
+    new, ev = wd.step(command, healthy=True)
+    assert np.abs(new).max() <= 0.05 + 1e-12 and "resumes" in ev[0]
+
+
+def test_ramp_to_zero_and_rate_limit() -> None:
+    wd = CommandWatchdog(8, 0.1, 0.5, 0.1)
+    wd.output = np.full(8, 0.1)
+    ramp = wd.ramp_to_zero()
+    assert len(ramp) == 2 and not np.any(ramp[-1])
+    r = rate_limit(np.zeros(2), np.array([1.0, 0.5]), 0.1)
+    assert np.allclose(r, [0.1, 0.05])  # direction kept
+
+
+def test_latency_summary() -> None:
+    rec = LatencyRecorder()
+    rec.reading(stamp=1.0, arrival=1.002)
+    rec.published(tick_start=1.05, publish=1.051)
+    rec.reading(stamp=1.08, arrival=1.081)
+    rec.published(tick_start=1.15, publish=1.152)
+    s = rec.summary()
+    assert s["command"]["count"] == 2
+    assert s["command"]["median_ms"] == pytest.approx(61.5)
+    assert s["period"]["median_ms"] == pytest.approx(101.0)
+    assert summarise([])["count"] == 0
+
+
+def test_schedule_rates_and_latency() -> None:
+    sch = Schedule(period=0.08, latency=0.02)
+    got = []
+    for k in range(31):
+        t = k * 0.01
+        got += sch.due(t, lambda tt: tt)
+    assert np.allclose(got, [0.0, 0.08, 0.16, 0.24])  # sample times, delivered 20 ms later
+
+
+# -- the cores, in lockstep (what the nodes do, without the transport) ----------------------------
+
+
+def test_controller_rejects_nan_and_composes(scenario) -> None:
+    core = ControllerCore(scenario, validate_controller(controller_defaults(scenario), 3))
+    ev = core.on_range(0, math.nan, 0.03, 0.4, stamp=1.0, now=1.0)
+    assert ev and "NaN" in ev[0]
+    assert set(core.monitor.stale(1.0)) >= {"sensors/range_1"}  # a NaN is no sign of life
+    core.on_range(0, math.inf, 0.03, 0.4, stamp=1.0, now=1.0)
+    assert "sensors/range_1" not in core.monitor.stale(1.0)  # inf: alive, no reading
+    assert math.isnan(core.distances[0])
+    ev = core.on_tag("mp", None, "camera", 1.0, 1.0)
+    assert ev and "NaN" in ev[0]
+    ev = core.on_tag("mp", np.eye(4), "elsewhere", 1.0, 1.0)
+    assert ev and "frame_id" in ev[0]
+
+
+def test_cores_in_lockstep_reproduce_the_outcome_checks(scenario) -> None:
+    """The controller core and the simulator core exchanging what the topics carry (REP 117
+    ranges, camera-frame tag poses, joint states) complete the paper's experiment."""
+    params = validate_controller(controller_defaults(scenario), 3)
+    core = ControllerCore(scenario, params)
+    sim = SimCore(scenario)
+    sim.start()
+    core.activate(0.0)
+    events: list[str] = []
+
+    def deliver(now: float) -> None:
+        for smp in sim.poll():
+            if smp.kind == "ranges":
+                for i, v in enumerate(smp.data):
+                    events.extend(core.on_range(i, v, 0.03, 0.4, smp.time, now))
+            elif smp.kind == "tags":
+                for name, pose in smp.data.items():
+                    events.extend(core.on_tag(name, pose, "camera", smp.time, now))
+            else:
+                lengths, tensions = smp.data
+                events.extend(core.on_joint_state(params.topics.joint_names, lengths,
+                                                  [] if tensions is None else tensions,
+                                                  smp.time, now))
+
+    deliver(0.0)
+    k = 0
+    while sim.t < scenario.simulation.duration - 1e-9:
+        if k % 10 == 0:
+            u, status, ev = core.tick(sim.t)
+            events.extend(ev)
+            assert sim.set_command(u)
+            sim.set_status(status)
+        sim.advance(0.01)
+        k += 1
+        deliver(sim.t)
+    metrics = sim.finish()
+    assert all(metrics["checks"].values()), metrics["checks"]
+    assert not [e for e in events if e.startswith("rejected")]
+
+
+# -- the command line without the extra ---------------------------------------------------------
+
+
+def test_import_and_help_do_not_import_rclpy() -> None:
+    code = ("import sys, cdprfollow, cdprfollow.ros2, cdprfollow.ros2.cli, cdprfollow.cli as c\n"
+            "try:\n    c.main(['--help'])\nexcept SystemExit:\n    pass\n"
+            "assert 'rclpy' not in sys.modules, 'rclpy imported'\n")
+    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)
+
+
+def test_ros2_command_without_the_extra_says_how_to_install(capsys, monkeypatch) -> None:
+    from cdprfollow import cli
+
+    monkeypatch.setitem(sys.modules, "rclpy", None)  # import rclpy → ImportError
+    assert cli.main(["ros2", "controller"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "pip install 'cdpr-follow[ros2]'" in err[0]
