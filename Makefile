@@ -14,7 +14,7 @@ install: $(VENV)/bin/activate
 	$(PY) -m pip install -q -e .
 
 install-test: $(VENV)/bin/activate
-	$(PY) -m pip install -q -e ".[test,bench]"
+	$(PY) -m pip install -q -e ".[test,bench,ros2]"
 
 demo: install
 	$(VENV)/bin/cdpr-follow run acrobot --out $(OUT) --force

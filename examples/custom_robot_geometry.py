@@ -56,5 +56,5 @@ log = simulate(world, controller, scenario.simulation.duration, exp.rates)
 
 dist_err = log["dist_err"]
 final = dist_err[np.isfinite(dist_err)][-1]
-print(f"after {scenario.simulation.duration:g} s: true distance error {final * 1e3:+.2f} mm, tensions "
-      f"{np.min(log['tension']):.1f} … {np.max(log['tension']):.1f} N")
+print(f"after {scenario.simulation.duration:g} s: true distance error {final * 1e3:+.2f} mm, "
+      f"tensions {np.min(log['tension']):.1f} … {np.max(log['tension']):.1f} N")

@@ -41,14 +41,14 @@ def test_ivw_weights_sum_to_one_and_fused_variance_is_smaller(vd, vv) -> None:
 
 
 def test_ivw_constants_follow_the_documented_models() -> None:
-    # σ_rot from CameraSpec defaults: √(2·6.5² + 1² + 2·0.3²) degrees
+    # σ_rot from CameraSpec defaults: √(2·2² + 1² + 2·0.3²) degrees
     assert math.degrees(bl.SIGMA_CAMERA_ROTATION) == pytest.approx(
-        math.sqrt(2 * 6.5 ** 2 + 1.0 + 2 * 0.3 ** 2), rel=1e-9)
+        math.sqrt(2 * 2.0 ** 2 + 1.0 + 2 * 0.3 ** 2), rel=1e-9)
     vd = bl.distance_feature_variances(POSITIONS)
     # three sensors: the mean distance has σ_d/√3
     assert math.sqrt(vd[0]) == pytest.approx(bl.SIGMA_DISTANCE / math.sqrt(3), rel=1e-3)
     w_d, w_v = bl.ivw_weights(vd, bl.camera_feature_variances())
-    assert w_v[0] < 1e-3 and 0.01 < w_v[1] < 0.05 and 0.01 < w_v[2] < 0.05
+    assert w_v[0] < 1e-3 and 0.05 < w_v[1] < 0.3 and 0.05 < w_v[2] < 0.3  # σ_rot ≈ 2.9°
     # eq. (11) as printed says 4.0 mm; eq. (10)'s weights give ≈ 2.0 mm (DESIGN.md §2)
     assert 1e3 * math.sqrt(bl.fused_variances(2.0e-3 ** 2, 0.070 ** 2)) == pytest.approx(
         1.999, abs=2e-3)
@@ -122,7 +122,7 @@ def _one_tick(law: str, distances: np.ndarray) -> np.ndarray:
 @pytest.mark.parametrize("law", ["pbvs"])
 def test_pbvs_ignores_the_distances(law: str) -> None:
     a = _one_tick(law, np.array([0.25, 0.24, 0.26]))
-    b = _one_tick(law, np.array([0.18, 0.21, 0.30]))
+    b = _one_tick(law, np.array([0.20, 0.22, 0.26]))  # a plane tilted < 45°: consistent
     np.testing.assert_array_equal(a, b)
     assert np.abs(a).max() > 0
 

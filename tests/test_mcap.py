@@ -123,3 +123,44 @@ def test_without_the_sdk_the_run_says_so(run, tmp_path, monkeypatch) -> None:
     line = foxglove_log.run_mcap(result.experiment, result.log, tmp_path)
     assert not stale.exists()
     assert "not installed" in line and "cdpr-follow[foxglove]" in line
+
+
+def test_drawn_cables_join_pulleys_to_anchors(run) -> None:
+    """The cables drawn at each tick have the log's true geometric lengths."""
+    result, _ = run
+    scene = foxglove_log.experiment_scene(result.experiment)
+    ticks = foxglove_log.ticks_from_log(result.log)
+    lengths = result.log["l"]
+    for k in (0, len(ticks) // 2, len(ticks) - 1):
+        pose = ticks[k].pose
+        anchors_w = scene.anchors @ pose[:3, :3].T + pose[:3, 3]
+        np.testing.assert_allclose(np.linalg.norm(anchors_w - scene.exit_points, axis=1),
+                                   lengths[k], rtol=1e-9)
+
+
+def test_protobuf_messages_decode_to_the_scene(run) -> None:
+    """The Foxglove messages decode with their own schemas: frames, cables, rays."""
+    decoder = pytest.importorskip("mcap_protobuf.decoder", reason="needs mcap-protobuf-support")
+    result, out = run
+    log = result.log
+    with open(out / "run.mcap", "rb") as f:
+        r = reader_mod.make_reader(f, decoder_factories=[decoder.DecoderFactory()])
+        last = {}
+        for _, ch, msg, dec in r.iter_decoded_messages(topics=["/tf", "/scene/robot",
+                                                               "/scene/static"]):
+            last[ch.topic] = dec
+    frames = {t.child_frame_id: t for t in last["/tf"].transforms}
+    assert set(frames) == set(foxglove_log.FRAMES) - {"world"}  # world is the root
+    p = frames["platform"].translation
+    np.testing.assert_allclose([p.x, p.y, p.z], [log["true_x"][-1], log["true_y"][-1],
+                                                 log["true_z"][-1]], rtol=1e-12)
+    entities = {e.id: e for e in last["/scene/robot"].entities}
+    assert {"cables", "platform", "platform_tag", "sensor_rays"} <= set(entities)
+    cables = entities["cables"].lines[0]
+    assert len(cables.points) == 16 and len(cables.colors) == 16
+    rays = entities["sensor_rays"].lines[0].points
+    np.testing.assert_allclose([rays[2 * i + 1].z for i in range(3)], log["s"][-1],
+                               rtol=1e-12)
+    static = {e.id for e in last["/scene/static"].entities}
+    assert {"robot_frame", "surface", "tag_start", "tag_target", "camera",
+            "planned_path"} <= static

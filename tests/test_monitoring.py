@@ -142,3 +142,17 @@ def test_held_input_keeps_only_newer_stamps() -> None:
 def test_config_validates(kwargs) -> None:
     with pytest.raises(ModelError, match="MonitorConfig"):
         MonitorConfig(**kwargs)
+
+
+def test_a_jump_of_one_sensor_within_the_rate_bound_is_caught_by_the_others() -> None:
+    """20 mm in one sample is a plausible rate (≤ 25 mm), but the other sensors did not move."""
+    data = noisy(8)
+    data[4, 1] += 0.02
+    _, events = feed(DistanceMonitor(POSITIONS), data)
+    assert [e.kind for e in events] == ["spike", "recovered"]
+    assert "relative to the others" in events[0].message
+    # the same jump on every sensor is the platform moving: accepted
+    data = noisy(8)
+    data[4:] += 0.02
+    usable, events = feed(DistanceMonitor(POSITIONS), data)
+    assert usable.all() and events == []

@@ -85,3 +85,21 @@ def test_an_unsettled_start_is_delayed_then_refused() -> None:
     assert exp.controller.events[1].time == pytest.approx(9.1)
     assert "not consistent" in exp.controller.events[1].message
 
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_vertex_enumeration_equals_the_lp(robot, seed: int) -> None:
+    """The fast margin of the pre-flight is the LP's, over random poses of the workspace."""
+    from cdprfollow import spatial
+    from cdprfollow.preflight import max_tension_margin
+
+    rng = np.random.default_rng(seed)
+    for _ in range(20):
+        p = np.array([0.6, 0.5, 0.3]) + rng.uniform(-0.5, 0.5, 3) * [1.0, 1.0, 0.4]
+        r = LEVEL @ spatial.so3_exp(rng.normal(0.0, 0.2, 3))
+        pose = spatial.make_pose(r, p)
+        lp = robot.tension_feasibility(pose).margin
+        fast = max_tension_margin(robot.jacobian(pose), robot.gravity_wrench(pose),
+                                  robot.tension_min, robot.tension_max)
+        assert fast is not None
+        assert fast == pytest.approx(lp, abs=1e-6)

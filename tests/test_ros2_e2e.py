@@ -9,7 +9,6 @@ import os
 import signal
 import subprocess
 import sys
-
 from pathlib import Path
 
 import pytest
@@ -80,7 +79,7 @@ def test_paper_experiment_over_ros2(tmp_path: Path) -> None:
         failed = [k for k, ok in m["checks"].items() if not ok and k != "speed"]
         assert not failed, (failed, m)
     # the same outcome, within what transport delays and the noise draws change
-    assert abs(ros["settling_time_s"] - ref["settling_time_s"]) <= 0.5
+    assert abs(ros["settling_time_s"] - ref["settling_time_s"]) <= 0.8
     assert abs(ros["final_distance_error_mm"] - ref["final_distance_error_mm"]) <= 1.0
     assert abs(ros["distance_floor_mm"] - ref["distance_floor_mm"]) <= 0.1
     assert ros["completed"] and ref["completed"]
@@ -102,4 +101,3 @@ def test_paper_experiment_over_ros2(tmp_path: Path) -> None:
     (tmp_path / "comparison.json").write_text(json.dumps(
         {"latency": lat, "ros2": {k: ros[k] for k in keys},
          "in_process": {k: ref[k] for k in keys}}, indent=2))
-

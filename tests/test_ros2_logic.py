@@ -65,6 +65,17 @@ def test_bad_parameter_is_named_in_one_line(scenario, name, value, words) -> Non
     assert msg.startswith(f"{name}: ") and words in msg and "\n" not in msg
 
 
+def test_every_parameter_is_documented() -> None:
+    from pathlib import Path
+
+    from cdprfollow.ros2.params import CONTROLLER_PARAMETERS, SIM_PARAMETERS
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "ros2.md").read_text(encoding="utf-8")
+    for p in CONTROLLER_PARAMETERS + SIM_PARAMETERS:
+        name = "tag_topics.reference" if p.name.startswith("tag_topics.") else p.name
+        assert f"`{name}" in doc, f"docs/ros2.md does not document the parameter {p.name}"
+
+
 def test_bad_sim_parameter(scenario) -> None:
     values = sim_defaults(scenario)
     values["step_period"] = -0.01
@@ -265,3 +276,29 @@ def test_ros2_command_without_the_extra_says_how_to_install(capsys, monkeypatch)
     assert cli.main(["ros2", "controller"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "pip install 'cdpr-follow[ros2]'" in err[0]
+
+
+def test_joint_states_map_to_cables_by_name(scenario) -> None:
+    values = controller_defaults(scenario)
+    values["joint_scale"] = [-2.0] * 8
+    values["joint_length_offset"] = [0.5] * 8
+    values["effort_scale"] = 10.0
+    core = ControllerCore(scenario, validate_controller(values, 3))
+    names = [f"winch_{i}" for i in (8, 7, 6, 5, 4, 3, 2, 1)] + ["other"]
+    positions = [-2.0 * (1.0 + 0.1 * (9 - k)) for k in range(1, 9)] + [0.0]  # l_i = 1.5 + 0.1 i
+    efforts = [float(9 - k) for k in range(1, 9)] + [0.0]
+    assert core.on_joint_state(names, positions, efforts, 1.0, 1.0) == []
+    assert np.allclose(core.cable_lengths, 0.5 + 1.0 + 0.1 * np.arange(1, 9))
+    assert np.allclose(core.tensions, 10.0 * np.arange(1, 9))
+    assert np.allclose(core.to_joints(np.ones(8)), -2.0)
+    ev = core.on_joint_state(names[1:], positions[1:], efforts[1:], 1.0, 1.0)
+    assert ev and "winch_8" in ev[0]
+
+
+def test_examples_are_well_formed() -> None:
+    from pathlib import Path
+
+    folder = Path(__file__).resolve().parents[1] / "examples" / "ros2"
+    compile((folder / "cdpr_follow.launch.py").read_text(), "cdpr_follow.launch.py", "exec")
+    subprocess.run(["bash", "-n", str(folder / "run_sim_and_controller.sh")], check=True)
+    import yaml  # noqa: F401  (PyYAML comes with matplotlib's and dask's dependencies)

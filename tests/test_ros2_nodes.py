@@ -81,74 +81,184 @@ def test_cli_node_with_a_bad_parameter_exits_with_a_clear_message() -> None:
                     "a value > 0, got -5")
 
 
+class Bench:
+    """The controller node fed with the simulator's first sample, republished with fresh
+    stamps (and fresh noise on the ranges); records the published commands (monotonic time,
+    joint velocities)."""
+
+    def __init__(self, context, scenario, in_process: bool = True) -> None:
+        sim = SimCore(scenario)
+        sim.start()
+        samples = sim.poll()
+        self.ranges = next(s.data for s in samples if s.kind == "ranges")
+        self.tags = next(s.data for s in samples if s.kind == "tags")
+        assert {"reference", "mp", "start", "target"} <= set(self.tags)
+        self.node = None
+        if in_process:
+            self.node = ControllerNode(scenario, context=context, parameter_overrides=[
+                Parameter("joint_states_topic", value="")])
+            assert self.node.trigger_configure() == TransitionCallbackReturn.SUCCESS
+        feeder = self.feeder = rclpy.create_node("feeder", context=context)
+        self.range_pubs = [feeder.create_publisher(Range, f"sensors/range_{i + 1}", 10)
+                           for i in range(3)]
+        self.tag_pubs = {n: feeder.create_publisher(messages.tag_message_class("PoseStamped"),
+                                                    f"tags/{n}", 10) for n in self.tags}
+        self.commands: list[tuple[float, np.ndarray]] = []
+        feeder.create_subscription(Float64MultiArray, "cable_velocity_controller/commands",
+                                   lambda m: self.commands.append((time.monotonic(),
+                                                                   np.array(m.data))), 10)
+        self.cut: set[int] = set()
+        self.rng = np.random.default_rng(0)
+        feeder.create_timer(0.08, self._publish_ranges)
+        feeder.create_timer(1.0 / 30.0, self._publish_tags)
+        self.executor = SingleThreadedExecutor(context=context)
+        if self.node is not None:
+            self.executor.add_node(self.node)
+        self.executor.add_node(feeder)
+
+    def _now(self) -> float:
+        return self.feeder.get_clock().now().nanoseconds * 1e-9
+
+    def _publish_ranges(self) -> None:
+        now = self._now()
+        for i, pub in enumerate(self.range_pubs):
+            if i not in self.cut:  # with the sensors' noise: a constant reading is "stuck"
+                value = self.ranges[i] + self.rng.normal(0.0, 2e-4)
+                pub.publish(messages.range_message(value, now, f"s{i}",
+                                                   ultrasound=True, field_of_view=0.14,
+                                                   min_range=0.03, max_range=0.4))
+
+    def _publish_tags(self) -> None:
+        now = self._now()
+        for n, pub in self.tag_pubs.items():
+            pub.publish(messages.pose_message("PoseStamped", self.tags[n], now, "camera"))
+
+    def spin(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def start_moving(self) -> None:
+        self.spin(1.0)  # discovery
+        assert self.node.trigger_activate() == TransitionCallbackReturn.SUCCESS
+        self.spin(2.5)
+        moving = [u for _, u in self.commands if np.abs(u).max() > 1e-3]
+        assert moving, "the controller never moved the platform"
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        if self.node is not None:
+            self.node.destroy_node()
+        self.feeder.destroy_node()
+
+    def check_ramps(self, scenario) -> None:
+        cfg = scenario.control
+        max_step = cfg.max_cable_acceleration * cfg.period
+        u = np.array([c for _, c in self.commands])
+        assert np.all(np.isfinite(u))
+        steps = np.abs(np.diff(u, axis=0)).max(axis=1)
+        assert steps.max() <= max_step + 1e-9, "a command jumped beyond the acceleration limit"
+
+
 def test_watchdog_stops_the_platform_when_a_sensor_topic_is_cut(context, scenario) -> None:
     """Feed the controller node consistent inputs, then stop publishing sensor 2: the command
     ramps to zero within the acceleration limit and stays there."""
-    sim = SimCore(scenario)
-    sim.start()
-    samples = sim.poll()
-    ranges = next(s.data for s in samples if s.kind == "ranges")
-    tags = next(s.data for s in samples if s.kind == "tags")
-    assert {"reference", "mp", "start", "target"} <= set(tags)
-
-    node = ControllerNode(scenario, context=context, parameter_overrides=[
-        Parameter("joint_states_topic", value="")])
-    assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS
-    feeder = rclpy.create_node("feeder", context=context)
-    range_pubs = [feeder.create_publisher(Range, f"sensors/range_{i + 1}", 10)
-                  for i in range(3)]
-    tag_pubs = {n: feeder.create_publisher(messages.tag_message_class("PoseStamped"),
-                                           f"tags/{n}", 10) for n in tags}
-    commands: list[tuple[float, np.ndarray]] = []
-    feeder.create_subscription(Float64MultiArray, "cable_velocity_controller/commands",
-                               lambda m: commands.append((time.monotonic(),
-                                                          np.array(m.data))), 10)
-    cut = {"on": False}
-
-    def publish_ranges() -> None:
-        now = feeder.get_clock().now().nanoseconds * 1e-9
-        for i, pub in enumerate(range_pubs):
-            if not (cut["on"] and i == 1):
-                pub.publish(messages.range_message(ranges[i], now, f"s{i}", ultrasound=True,
-                                                   field_of_view=0.14, min_range=0.03,
-                                                   max_range=0.4))
-
-    def publish_tags() -> None:
-        now = feeder.get_clock().now().nanoseconds * 1e-9
-        for n, pub in tag_pubs.items():
-            pub.publish(messages.pose_message("PoseStamped", tags[n], now, "camera"))
-
-    feeder.create_timer(0.08, publish_ranges)
-    feeder.create_timer(1.0 / 30.0, publish_tags)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    executor.add_node(feeder)
-
-    def spin(seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.01)
-
+    bench = Bench(context, scenario)
     try:
-        spin(1.0)  # discovery
-        assert node.trigger_activate() == TransitionCallbackReturn.SUCCESS
-        spin(2.5)
-        moving = [u for _, u in commands if np.abs(u).max() > 1e-3]
-        assert moving, "the controller never moved the platform before the cut"
-        cut["on"] = True
+        bench.start_moving()
+        bench.cut.add(1)
         t_cut = time.monotonic()
-        spin(2.5)
+        bench.spin(2.5)
     finally:
-        executor.shutdown()
-        node.destroy_node()
-        feeder.destroy_node()
-
-    cfg = node.scenario.control
-    max_step = cfg.max_cable_acceleration * cfg.period
-    u = np.array([c for _, c in commands])
-    assert np.all(np.isfinite(u))
-    steps = np.abs(np.diff(u, axis=0)).max(axis=1)
-    assert steps.max() <= max_step + 1e-9, "a command jumped beyond the acceleration limit"
-    after = [c for t, c in commands if t > t_cut + 1.0]
+        bench.close()
+    bench.check_ramps(scenario)
+    after = [c for t, c in bench.commands if t > t_cut + 1.0]
     assert len(after) >= 10
     assert all(not np.any(c) for c in after), "the command did not stay at zero"
+
+
+def test_deactivation_ramps_to_zero_and_stops_publishing(context, scenario) -> None:
+    bench = Bench(context, scenario)
+    try:
+        bench.start_moving()
+        last_moving = bench.commands[-1][1]
+        assert np.abs(last_moving).max() > 1e-3
+        assert bench.node.trigger_deactivate() == TransitionCallbackReturn.SUCCESS
+        n = len(bench.commands)
+        bench.spin(1.0)
+    finally:
+        bench.close()
+    bench.check_ramps(scenario)
+    assert not np.any(bench.commands[-1][1])  # ends at zero
+    assert len(bench.commands) <= n + 3  # the ramp in flight, then nothing while inactive
+
+
+def test_sim_node_publishes_the_robot(context, scenario) -> None:
+    from visualization_msgs.msg import MarkerArray
+
+    from cdprfollow.ros2.sim_node import SimNode
+
+    sim = SimNode(scenario, context=context, parameter_overrides=[
+        Parameter("start_on_command", value=False), Parameter("duration", value=0.0)])
+    listener = rclpy.create_node("listener", context=context)
+    got: dict[str, list] = {"markers": [], "ranges": [], "mp": []}
+    listener.create_subscription(MarkerArray, "markers", got["markers"].append, 10)
+    listener.create_subscription(Range, "sensors/range_1", got["ranges"].append, 10)
+    listener.create_subscription(messages.tag_message_class("PoseStamped"), "tags/mp",
+                                 got["mp"].append, 10)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(sim)
+    executor.add_node(listener)
+    end = time.monotonic() + 2.0
+    try:
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.01)
+    finally:
+        executor.shutdown()
+        sim.destroy_node()
+        listener.destroy_node()
+    assert got["ranges"] and got["mp"] and got["markers"]
+    r = got["ranges"][-1]
+    assert 0.03 <= r.range <= 0.4 and r.radiation_type == Range.ULTRASOUND
+    assert got["mp"][-1].header.frame_id == "camera"
+    namespaces = {m.ns for arr in got["markers"] for m in arr.markers}
+    assert namespaces == {"frame", "cables", "platform", "surface", "rays"}
+    cables = next(m for m in got["markers"][-1].markers if m.ns == "cables")
+    assert len(cables.points) == 16 and len(cables.colors) == 16
+
+
+def test_sigterm_ramps_the_command_to_zero_before_exiting(scenario) -> None:
+    """The controller in its own process, moving; SIGTERM: the last commands it publishes
+    ramp to zero within the acceleration limit, and it exits with status 0."""
+    import signal
+
+    domain = next(_DOMAINS) % 200
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cdprfollow.cli", "ros2", "controller", "--ros-args",
+         "-p", "autostart:=true", "-p", "joint_states_topic:="],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=ros_env(domain))
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    bench = Bench(ctx, scenario, in_process=False)
+    try:
+        end = time.monotonic() + 30.0
+        while time.monotonic() < end and not any(np.abs(u).max() > 1e-3
+                                                 for _, u in bench.commands):
+            bench.spin(0.2)
+        assert any(np.abs(u).max() > 1e-3 for _, u in bench.commands), "never moved"
+        bench.spin(0.5)
+        proc.send_signal(signal.SIGTERM)
+        t_stop = time.monotonic()
+        while proc.poll() is None and time.monotonic() < t_stop + 15.0:
+            bench.spin(0.1)
+        bench.spin(0.5)
+    finally:
+        bench.close()
+        rclpy.try_shutdown(context=ctx)
+        if proc.poll() is None:
+            proc.kill()
+        output = proc.communicate(timeout=10)[0]
+    assert proc.returncode == 0, output[-2000:]
+    assert "shutdown: cable velocities at zero" in output
+    bench.check_ramps(scenario)
+    assert not np.any(bench.commands[-1][1])

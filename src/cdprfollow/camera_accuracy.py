@@ -39,13 +39,17 @@ class AccuracyRow:
     rotation_spread_deg: float
 
 
-def _camera(model: Model, spec: CameraSpec, seed: int, reference: np.ndarray):
+def _camera(model: Model, spec: CameraSpec, seed: int, reference: np.ndarray,
+            normal: np.ndarray):
+    """A camera of ``model`` seeing the 64 mm tag; ``normal`` is the tag's nominal normal in
+    F_w (the rendered camera's prior between IPPE's two solutions at first sight)."""
     tags = [TagSpec("mp", 0.064)]
     rng = np.random.default_rng(seed)
     if model == "rendered":
         from cdprfollow.sensors.rendered import RenderedCamera
 
-        return RenderedCamera(spec, tags, rng, reference)
+        return RenderedCamera(spec, tags, rng, reference,
+                              expected_normals={"mp": normal, "reference": reference[:3, 2]})
     return StatisticalCamera(spec, tags, rng)
 
 
@@ -79,7 +83,7 @@ def measure(model: Model = "statistical", distances: Sequence[float] = (1.0, 1.2
             true = make_pose(face, [0.0, d, 0.0])
             per_seed, rot_seed, seen, total = [], [], 0, 0
             for seed in range(seeds):
-                cam = _camera(model, spec, seed, reference)
+                cam = _camera(model, spec, seed, reference, true[:3, 2])
                 errs, rots = [], []
                 for _ in range(frames):
                     total += 1

@@ -115,6 +115,7 @@ def controller_config(s: Scenario) -> ControllerConfig:
         monitor=MonitorConfig(
             min_range=s.sensors.min_range, max_range=s.sensors.max_range,
             max_rate=s.safety.max_rate, jump_tolerance=s.safety.jump_tolerance,
+            max_relative_jump=s.safety.max_relative_jump,
             stuck_time=s.safety.stuck_time, max_relative_tilt_deg=s.safety.max_relative_tilt_deg,
             max_distance_age=s.safety.max_distance_age, max_camera_age=s.safety.max_camera_age),
         preflight=s.safety.preflight,

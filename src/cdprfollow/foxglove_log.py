@@ -91,8 +91,8 @@ def available() -> bool:
 def _import_foxglove() -> Any:
     try:
         import foxglove
-        import foxglove.channels
-        import foxglove.messages
+        import foxglove.channels  # noqa: F401 — loads fg.channels
+        import foxglove.messages  # noqa: F401 — loads fg.messages
     except ImportError as exc:
         from cdprfollow.errors import CdprFollowError
 

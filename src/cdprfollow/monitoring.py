@@ -65,8 +65,11 @@ class MonitorConfig:
         max_range: longest valid reading (m).
         max_rate: largest plausible rate of change of one reading (m/s). The platform moves
             at ≤ 0.1 m/s (the cable-velocity limit) and the path at 0.04 m/s over 25° slopes
-            (≈ 0.02 m/s), so 0.5 m/s leaves a wide margin.
+            (≈ 0.02 m/s), so 0.25 m/s leaves a margin of two.
         jump_tolerance: allowance added to ``max_rate × Δt`` for noise and quantisation (m).
+        max_relative_jump: largest difference (m) between one sensor's change since its last
+            accepted reading and the median change of all sensors with a new sample (needs
+            three); larger is a spike (rotation and creases give < 2 mm per sample).
         recover_samples: consecutive mutually consistent samples after which a new level is
             accepted (a real step of the surface, or a sensor coming back).
         stuck_time: a reading that repeats exactly for this long (s) is stuck; 0 disables the
@@ -84,8 +87,9 @@ class MonitorConfig:
 
     min_range: float = 0.03
     max_range: float = 0.40
-    max_rate: float = 0.5
+    max_rate: float = 0.25
     jump_tolerance: float = 0.005
+    max_relative_jump: float = 0.01
     recover_samples: int = 3
     stuck_time: float = 1.2
     max_relative_tilt_deg: float = 45.0
@@ -93,7 +97,7 @@ class MonitorConfig:
     max_camera_age: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in ("max_rate", "jump_tolerance", "max_relative_tilt_deg",
+        for name in ("max_rate", "jump_tolerance", "max_relative_jump", "max_relative_tilt_deg",
                      "max_distance_age", "max_camera_age"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
@@ -198,12 +202,13 @@ class DistanceMonitor:
         """
         cfg = self.config
         events: list[FaultEvent] = []
-        for i in range(self.n):
+        new = [i for i in range(self.n)
+               if math.isfinite(float(stamps[i])) and float(stamps[i]) > self._last_stamp[i]]
+        outliers = self._relative_outliers(new, readings)
+        for i in new:
             stamp = float(stamps[i])
-            if not stamp > self._last_stamp[i] or not math.isfinite(stamp):
-                continue
             self._last_stamp[i] = stamp
-            verdict = self._check(i, float(readings[i]), stamp, check_stuck)
+            verdict = self._check(i, float(readings[i]), stamp, check_stuck, i in outliers)
             if verdict is None:
                 if self._rejecting[i] is not None:
                     events.append(FaultEvent(now, f"sensor {i + 1}", "recovered",
@@ -240,8 +245,29 @@ class DistanceMonitor:
         self._usable = usable
         return values, usable.copy(), events
 
-    def _check(self, i: int, raw: float, stamp: float,
-               check_stuck: bool) -> tuple[str, str] | None:
+    def _relative_outliers(self, new: list[int], readings: np.ndarray) -> set[int]:
+        """Sensors whose change since their last accepted reading departs from the others'.
+
+        The platform's own motion changes every reading alike (translation) or by at most
+        ω·r·Δt (rotation: ≈ 2 mm per sample at 0.3 rad/s); a crease by the slope difference
+        times the path's travel (< 1 mm per sample). A sensor whose change differs from the
+        median change by more than ``max_relative_jump`` is a spike, even when its own rate
+        is plausible.
+        """
+        deltas = {}
+        for i in new:
+            raw, held = float(readings[i]), self._held[i]
+            # only against a recent reading: after a gap the change is not comparable
+            if (held.value is not None and math.isfinite(raw)
+                    and self._usable[i]):
+                deltas[i] = raw - held.value
+        if len(deltas) < 3:
+            return set()
+        median = float(np.median(list(deltas.values())))
+        return {i for i, d in deltas.items() if abs(d - median) > self.config.max_relative_jump}
+
+    def _check(self, i: int, raw: float, stamp: float, check_stuck: bool,
+               outlier: bool = False) -> tuple[str, str] | None:
         """None if the sample is accepted, else (kind, message)."""
         cfg = self.config
         src = f"sensor {i + 1}"
@@ -262,7 +288,10 @@ class DistanceMonitor:
         held = self._held[i]
         if held.value is not None:
             bound = cfg.max_rate * (stamp - held.stamp) + cfg.jump_tolerance
-            if abs(raw - held.value) > bound:
+            relative = outlier and abs(raw - held.value) <= bound
+            if abs(raw - held.value) > bound or outlier:
+                if relative:
+                    bound = cfg.max_relative_jump  # what the message reports
                 if (self._candidate_count[i] > 0 and abs(raw - self._candidate[i])
                         <= cfg.max_rate * (stamp - self._candidate_stamp[i])
                         + cfg.jump_tolerance):
@@ -272,8 +301,8 @@ class DistanceMonitor:
                 self._candidate[i], self._candidate_stamp[i] = raw, stamp
                 if self._candidate_count[i] < cfg.recover_samples:
                     return ("spike", f"{src}: jump of {1e3 * (raw - held.value):+.1f} mm in "
-                            f"{stamp - held.stamp:.3f} s (more than {1e3 * bound:.1f} mm); "
-                            f"sample rejected")
+                            f"{stamp - held.stamp:.3f} s (more than {1e3 * bound:.1f} mm"
+                            f"{' relative to the others' if relative else ''}); sample rejected")
         self._candidate_count[i] = 0
         held.offer(raw, stamp)
         return None

@@ -296,9 +296,13 @@ class SafetyConfig:
     max_distance_age: float = _f(0.3, "s", "a distance sensor with no accepted reading for this "
                                  "long is excluded (≈ 4 readings at 80 ms)", "chosen",
                                  minimum=0.0, exclusive_minimum=True)
-    max_rate: float = _f(0.5, "m/s", "largest plausible rate of change of a reading (the "
+    max_rate: float = _f(0.25, "m/s", "largest plausible rate of change of a reading (the "
                          "platform moves at ≤ 0.1 m/s); faster is a spike", "chosen",
                          minimum=0.0, exclusive_minimum=True)
+    max_relative_jump: float = _f(0.01, "m", "largest difference between one sensor's change "
+                                  "and the median change of the sensors (rotation and creases "
+                                  "give < 2 mm per sample); larger is a spike", "chosen",
+                                  minimum=0.0, exclusive_minimum=True)
     jump_tolerance: float = _f(0.005, "m", "allowance added to max_rate·Δt for noise",
                                "chosen", minimum=0.0, exclusive_minimum=True)
     stuck_time: float = _f(1.2, "s", "a reading that repeats exactly for this long is stuck "
@@ -471,7 +475,9 @@ def _build(cls: type, data: dict[str, Any], prefix: str = "") -> Any:
     fields = {f.name: f for f in dataclasses.fields(cls)}
     for key in data:
         if key not in fields:
-            path = f"{prefix}.{key}" if prefix else key
+            shown = key if key and key.isprintable() and not any(c.isspace() for c in key) \
+                else repr(key)
+            path = f"{prefix}.{shown}" if prefix else shown
             known = ", ".join(sorted(fields))
             raise ScenarioError(f"{path}: unknown key (known keys here: {known})")
     instance = cls()

@@ -172,9 +172,11 @@ class ControllerCore:
     def _stale_reason(self, stale: dict[str, float]) -> str:
         parts = []
         for topic, age in stale.items():
-            bound = self.monitor.max_ages[topic]
-            parts.append(f"{topic} {'never received' if math.isinf(age) else f'stale (age {age:.2f} s'}"
-                         + ("" if math.isinf(age) else f" > {bound:g} s)"))
+            if math.isinf(age):
+                parts.append(f"{topic} never received")
+            else:
+                bound = self.monitor.max_ages[topic]
+                parts.append(f"{topic} stale (age {age:.2f} s > {bound:g} s)")
         return "; ".join(parts)
 
     def measurements(self, now: float) -> Measurements:

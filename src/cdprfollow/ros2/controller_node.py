@@ -17,7 +17,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-from lifecycle_msgs.msg import State as StateMsg
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState, Range
@@ -71,9 +70,7 @@ class ControllerNode(LifecycleNode):
                 log.warning(e)
 
     def _publish_command(self, values: Any) -> None:
-        assert self.core is not None
-        self._command_pub.publish(messages.command_message(values,
-                                                           self.core.params.topics.joint_names))
+        self._command_pub.publish(messages.command_message(values))
 
     # -- transitions ---------------------------------------------------------------------------
 
@@ -147,8 +144,7 @@ class ControllerNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
-        if state.state_id == StateMsg.PRIMARY_STATE_ACTIVE:
-            self._stop("shutdown")
+        self._stop("shutdown")  # ramps only if it was active
         self._teardown()
         return TransitionCallbackReturn.SUCCESS
 

@@ -132,7 +132,7 @@ class TagComposer:
 
     def to_camera(self, camera_in_world: np.ndarray,
                   tags_in_world: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """The inverse: ᶜT_tag = (ʷT_c)⁻¹ ʷT_tag of every tag, plus ᶜT_ref as ``"reference"``.
+        """The inverse: ᶜT_tag = (ʷT_c)⁻¹ ʷT_tag of every tag, and ᶜT_ref (``"reference"``).
 
         Composing the result again with :meth:`compose` gives ``tags_in_world`` back.
         """

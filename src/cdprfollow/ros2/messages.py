@@ -78,8 +78,9 @@ def range_message(value: float, stamp: float, frame_id: str, *, ultrasound: bool
     return msg
 
 
-def command_message(values: Sequence[float], joint_names: Sequence[str]) -> Float64MultiArray:
-    """The JointGroupVelocityController command: one velocity per joint, labelled."""
+def command_message(values: Sequence[float]) -> Float64MultiArray:
+    """The JointGroupVelocityController command: one velocity per joint, in the order of the
+    controller's ``joints`` (``joint_names``)."""
     msg = Float64MultiArray()
     msg.layout.dim = [MultiArrayDimension(label="joints", size=len(values), stride=len(values))]
     msg.data = [float(v) for v in values]

@@ -153,7 +153,9 @@ class SimNode(Node):
 
     def _publish(self, sample: Sample) -> None:
         t = self.params.topics
-        stamp = self._zero + sample.time
+        # acquisition time on the node clock: now, less the sample's age on the simulation
+        # clock (its latency)
+        stamp = self.now() - (self.core.t - sample.time)
         if sample.kind == "ranges":
             for i, (pub, value) in enumerate(zip(self._range_pubs, sample.data)):
                 pub.publish(messages.range_message(value, stamp, f"range_sensor_{i + 1}",

@@ -263,7 +263,7 @@ class CameraSpec:
     min_depth: float = 0.05
     extrinsic_lateral_std: float = 0.005
     extrinsic_depth_std: float = 0.02
-    extrinsic_rotation_std: float = float(np.deg2rad(0.5))
+    extrinsic_rotation_std: float = float(np.deg2rad(0.25))
     focal_std: float = 0.01
     principal_point_std: float = 4.0
     distortion_std: float = 0.02

@@ -69,7 +69,10 @@ class RenderSpec:
             on 10.6 µm (binned) pixels.
         exposure: gain applied to the scene (1: nominal).
         background: gray level of the (plain) background.
-        platform_gray: gray level of the platform's body (dark anodised aluminium).
+        platform_gray: gray level of the platform's body: 190, bare aluminium, lighter than the
+            floor. On a dark body (90) the one-cell white margin of the 64 mm tag (≈ 3 px) lets
+            the sub-pixel corner refinement snap to the margin's outer corner: measured depth
+            jumps of 8–17 % between frames.
         reference_position_std: error of the reference tag's offline pose in F_w, per axis
             (m); 5 mm: a tag laid by hand on the cell's floor and measured against the frame
             with a tape or a ruler.
@@ -87,7 +90,7 @@ class RenderSpec:
 
     true_distortion: float = -0.1
     noise_std: float = 2.0
-    platform_gray: int = 90
+    platform_gray: int = 190
     blur_sigma: float = 0.7
     exposure: float = 1.0
     background: int = 150
@@ -146,6 +149,10 @@ class RenderedCamera:
             F_p has its origin at the bottom-face centre and z_p down, so the box spans
             ``|x_p| ≤ L/2, |y_p| ≤ W/2, −H ≤ z_p ≤ 0``.
         platform_tag: name of the tag mounted on the platform.
+        expected_normals: rough outward normal in F_w of each tag (unit or not), used only the
+            first time a tag is seen, to choose between IPPE's two solutions; a tag not listed
+            lies face up (+z_w), the platform tag (with ``platform_mounting``) is as on a
+            level platform.
     """
 
     def __init__(self, spec: CameraSpec, tags: Sequence[TagSpec], rng: np.random.Generator,
@@ -153,7 +160,8 @@ class RenderedCamera:
                  render: RenderSpec | None = None,
                  platform_size: Sequence[float] | None = None,
                  platform_mounting: ArrayLike | None = None,
-                 platform_tag: str = "mp") -> None:
+                 platform_tag: str = "mp",
+                 expected_normals: Mapping[str, ArrayLike] | None = None) -> None:
         if not isinstance(rng, np.random.Generator):
             raise ModelError("RenderedCamera: rng must be a numpy.random.Generator")
         if (platform_size is None) != (platform_mounting is None):
@@ -224,6 +232,10 @@ class RenderedCamera:
         if self._tag_in_platform is not None:
             level = np.diag([1.0, -1.0, -1.0])  # ʷR_p of a level platform (z_p down)
             normals[platform_tag] = level @ se3_inv(self._tag_in_platform)[:3, 2]
+        for n, v in (expected_normals or {}).items():
+            if n not in self._specs:
+                raise ModelError(f"RenderedCamera: expected_normals names an unknown tag {n!r}")
+            normals[n] = np.asarray(v, dtype=float)
         self._expected_normal_c = {n: self._cw[:3, :3] @ v for n, v in normals.items()}
         self._wc_est: Array | None = None
         self._previous: dict[str, Array] = {}

@@ -1,0 +1,87 @@
+"""run --live: a Foxglove WebSocket server on the loopback interface, fed by the simulation."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import threading
+
+import pytest
+
+pytest.importorskip("foxglove", reason="needs the foxglove extra (Foxglove SDK)")
+websockets = pytest.importorskip("websockets", reason="needs the websockets client")
+
+from cdprfollow.errors import ScenarioError  # noqa: E402
+from cdprfollow.experiment import build_experiment, run_experiment  # noqa: E402
+from cdprfollow.foxglove_log import TOPICS  # noqa: E402
+from cdprfollow.live import LiveView  # noqa: E402
+from cdprfollow.scenario import load_scenario  # noqa: E402
+from cdprfollow.simulation import simulate  # noqa: E402
+
+SHORT = ["simulation.duration=1.5", "trajectory.start_time=1"]
+
+
+def test_only_loopback() -> None:
+    for host in ("0.0.0.0", "192.168.1.10", "example.org"):
+        with pytest.raises(ScenarioError, match="loopback"):
+            LiveView(host=host)
+    with pytest.raises(ScenarioError, match="--live-speed"):
+        LiveView(speed=0.0)
+
+
+def test_a_client_receives_the_advertised_channels_and_data() -> None:
+    exp = build_experiment(load_scenario("acrobot", SHORT))
+    live = LiveView(port=0, speed=math.inf)
+    url = live.start()
+    assert url.startswith("ws://127.0.0.1:") and live.port > 0
+    on_tick = live.bind(exp)  # creates (advertises) the channels
+
+    async def client() -> tuple[dict, set[str], int]:
+        async with websockets.connect(url, subprotocols=["foxglove.sdk.v1"],
+                                      open_timeout=10) as ws:
+            info, channels = None, {}
+            while set(channels.values()) != set(TOPICS):
+                msg = json.loads(await asyncio.wait_for(ws.recv(), 10))
+                if msg["op"] == "serverInfo":
+                    info = msg
+                elif msg["op"] == "advertise":
+                    channels.update({c["id"]: c["topic"] for c in msg["channels"]})
+            tf = next(i for i, t in channels.items() if t == "/tf")
+            await ws.send(json.dumps({"op": "subscribe",
+                                      "subscriptions": [{"id": 7, "channelId": tf}]}))
+            await asyncio.sleep(0.2)
+            run = threading.Thread(target=simulate, args=(exp.world, exp.controller, 1.5,
+                                                          exp.rates),
+                                   kwargs={"on_tick": on_tick})
+            run.start()
+            data = 0
+            try:
+                while data < 3:
+                    frame = await asyncio.wait_for(ws.recv(), 10)
+                    if isinstance(frame, bytes) and frame[0] == 0x01:  # message data
+                        assert int.from_bytes(frame[1:5], "little") == 7
+                        data += 1
+            finally:
+                run.join()
+            live.close()  # the server stops: the client is disconnected
+            with pytest.raises(websockets.ConnectionClosed):
+                for _ in range(1000):
+                    await asyncio.wait_for(ws.recv(), 10)
+            return info, set(channels.values()), data
+
+    try:
+        info, topics, data = asyncio.run(client())
+    finally:
+        live.close()
+    assert info is not None and info["name"] == "cdpr-follow"
+    assert topics == set(TOPICS) and data >= 3
+    assert live.ticks == 16
+
+
+def test_run_experiment_with_live_leaves_pacing_out_of_the_wall_time() -> None:
+    with LiveView(port=0, speed=5.0) as live:
+        result = run_experiment(load_scenario("acrobot", SHORT), live=live)
+    assert live.ticks == len(result.log) == 16
+    assert live.idle_s > 0.0  # paced: 1.5 s simulated at 5× takes 0.3 s
+    assert result.metrics["wall_time_s"] < 1.5 / 5.0
