@@ -1,4 +1,5 @@
-"""Rendering plus AprilTag detection: frames per second of wall time (target ≥ 30)."""
+"""Rendering plus AprilTag detection: frames per second of wall time (target ≥ 30), and the
+default experiment with the rendered camera against real time (target ≥ 1×)."""
 
 from __future__ import annotations
 
@@ -30,4 +31,20 @@ def run() -> list[dict]:
         "name": "rendered camera: render + detect + pose (ratio = frames per second / 30)",
         "median_us": frame * 1e6, "ref_median_us": 1e6 / TARGET_FPS, "ratio": fps / TARGET_FPS,
         "target": f"≥ {TARGET_FPS:g} fps", "pass": fps >= TARGET_FPS,
-    }]
+    }, _closed_loop()]
+
+
+def _closed_loop() -> dict:
+    """One row: the whole default run (26 s simulated) with ``camera.model=rendered``."""
+    from cdprfollow.experiment import run_experiment
+
+    s = load_scenario("acrobot", ["camera.model=rendered"])
+    start = time.perf_counter()
+    run_experiment(s, make_figures=False)
+    wall = time.perf_counter() - start
+    simulated = s.simulation.duration
+    return {
+        "name": "default run, camera.model=rendered (ratio = simulated s / wall s)",
+        "median_us": wall * 1e6, "ref_median_us": simulated * 1e6, "ratio": simulated / wall,
+        "target": "≥ 1× real time", "pass": simulated >= wall,
+    }

@@ -164,3 +164,12 @@ def test_protobuf_messages_decode_to_the_scene(run) -> None:
     static = {e.id for e in last["/scene/static"].entities}
     assert {"robot_frame", "surface", "tag_start", "tag_target", "camera",
             "planned_path"} <= static
+
+
+def test_layout_plots_topics_of_the_file(run) -> None:
+    _, out = run
+    layout = json.loads((out / "foxglove_layout.json").read_text())
+    text = json.dumps(layout)
+    assert '"ThreeDee"' in text and '"Plot"' in text
+    values = [v for v in __import__("re").findall(r'"value": "([^"]+)"', text)]
+    assert values and all(v.split(".")[0] in foxglove_log.TOPICS for v in values)

@@ -301,4 +301,20 @@ def test_examples_are_well_formed() -> None:
     folder = Path(__file__).resolve().parents[1] / "examples" / "ros2"
     compile((folder / "cdpr_follow.launch.py").read_text(), "cdpr_follow.launch.py", "exec")
     subprocess.run(["bash", "-n", str(folder / "run_sim_and_controller.sh")], check=True)
-    import yaml  # noqa: F401  (PyYAML comes with matplotlib's and dask's dependencies)
+    yaml = pytest.importorskip("yaml")
+    from cdprfollow.ros2.params import CONTROLLER_PARAMETERS, SIM_PARAMETERS
+
+    data = yaml.safe_load((folder / "robot.yaml").read_text())
+
+    def flat(d, prefix=""):
+        for k, v in d.items():
+            if isinstance(v, dict):
+                yield from flat(v, f"{prefix}{k}.")
+            else:
+                yield f"{prefix}{k}"
+
+    for node, table in (("cdpr_follow_controller", CONTROLLER_PARAMETERS),
+                        ("cdpr_follow_sim", SIM_PARAMETERS)):
+        known = {p.name for p in table}
+        names = set(flat(data[node]["ros__parameters"]))
+        assert names <= known, names - known

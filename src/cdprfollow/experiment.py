@@ -452,7 +452,31 @@ def report_notes(s: Scenario, metrics: dict[str, Any] | None = None) -> list[str
         "platform tag and the target tag (DESIGN.md §5).",
         "Distance errors are against ground truth (true beams on the true surface); the "
         "floors are what the drawn calibration offsets alone impose.",
-    ]
+    ] + safety_notes(s, m)
+
+
+def safety_notes(s: Scenario, m: dict[str, Any]) -> list[str]:
+    """Report lines on the pre-flight check, the fault events and the saturation counts."""
+    notes = []
+    if m.get("preflight") is not None:
+        verdict = "accepted" if m.get("preflight_feasible") else "REFUSED"
+        notes.append(f"Pre-flight {verdict}: {m['preflight']}.")
+    if s.faults:
+        injected = "; ".join(
+            f"{f.kind} ({'sensor ' + str(f.sensor) if f.kind in ('no_echo', 'stuck', 'spike') else 'tag ' + f.tag}) "
+            f"from {f.start:g} s for {f.duration:g} s" for f in s.faults)
+        notes.append(f"Injected faults: {injected}.")
+    n = m.get("fault_events", 0)
+    if n:
+        kinds = ", ".join(f"{k} ×{v}" for k, v in m.get("fault_event_kinds", {}).items())
+        notes.append(f"Fault events: {n} ({kinds}); first: {m.get('first_fault_event')}. "
+                     "Every event is in events.csv (docs/faults.md).")
+    else:
+        notes.append("Fault events: none (events.csv is empty).")
+    if "saturated_ticks" in m:
+        notes.append(f"Commands scaled by the velocity limit on {m['saturated_ticks']} ticks and "
+                     f"by the acceleration limit on {m['rate_limited_ticks']} ticks.")
+    return notes
 
 
 def draw_figures(exp: Experiment, log: RunLog, metrics: dict[str, Any], out_dir: Path) -> None:

@@ -606,11 +606,41 @@ def write_run_mcap(exp: Experiment, log: RunLog, path: str | Path) -> Path:
     return write_mcap(path, scene, ticks_from_log(log), meta)
 
 
+def layout_json(n_sensors: int, n_cables: int) -> str | None:
+    """A Foxglove layout (the SDK's layout format, JSON) for a run: a 3D panel in ``world``
+    beside plots of e1, the position part of e2, the cable commands and the tensions; None if
+    the installed SDK has no layouts module."""
+    try:
+        import foxglove.layouts as fl
+    except ImportError:
+        return None
+
+    def plot(title: str, series: list[tuple[str, str]]) -> Any:
+        return fl.SplitItem(content=fl.PlotPanel(title=title, config=fl.PlotConfig(
+            paths=[fl.PlotSeries(value=v, label=label) for v, label in series])))
+
+    plots = fl.SplitContainer(direction="column", items=[
+        plot("e1 = s − s* (m)", [(f"/errors.e1[{i}]", f"sensor {i + 1}")
+                                 for i in range(n_sensors)]),
+        plot("e2, position (m)", [(f"/errors.e2[{i}]", k) for i, k in enumerate("xyz")]),
+        plot("cable velocities (m/s)", [(f"/commands.cable_velocity[{i}]", f"cable {i + 1}")
+                                        for i in range(n_cables)]),
+        plot("tensions (N)", [(f"/tensions.tension[{i}]", f"cable {i + 1}")
+                              for i in range(n_cables)]),
+    ])
+    layout = fl.Layout(content=fl.SplitContainer(direction="row", items=[
+        fl.SplitItem(proportion=3, content=fl.ThreeDeePanel(
+            title="cdpr-follow", config=fl.ThreeDeeConfig(follow_tf="world"))),
+        fl.SplitItem(proportion=2, content=plots)]))
+    return layout.to_json()
+
+
 def mcap_note(out_dir: Path) -> str:
     """One line for the report and the command line about ``out_dir / "run.mcap"``."""
     if (Path(out_dir) / "run.mcap").exists():
         return ("3D replay: run.mcap — open it in Foxglove (frames, robot, cables coloured by "
-                "tension, sensor rays, path; time series of e1, e2, distances, commands).")
+                "tension, sensor rays, path; time series of e1, e2, distances, commands); "
+                "foxglove_layout.json arranges the panels.")
     return f"run.mcap not written: the Foxglove SDK is not installed ({INSTALL_HINT})."
 
 
@@ -618,8 +648,14 @@ def run_mcap(exp: Experiment, log: RunLog, out_dir: Path) -> str:
     """Write ``out_dir / "run.mcap"`` if the Foxglove SDK is installed (else remove a stale
     one) and return the line that says so (:func:`mcap_note`)."""
     path = Path(out_dir) / "run.mcap"
+    layout = Path(out_dir) / "foxglove_layout.json"
     if available():
         write_run_mcap(exp, log, path)
-    elif path.exists():
-        path.unlink()
+        text = layout_json(log.n_sensors, log.n_cables)
+        if text is not None:
+            layout.write_text(text + "\n", encoding="utf-8")
+    else:
+        for stale in (path, layout):
+            if stale.exists():
+                stale.unlink()
     return mcap_note(out_dir)
