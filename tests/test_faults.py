@@ -158,3 +158,27 @@ def test_injector_applies_each_kind() -> None:
     second = inj.distances(1.5, np.array([0.3, 0.3, 0.3]))
     assert np.isnan(second[0]) and second[1] == 0.21 and second[2] == 0.3
     np.testing.assert_array_equal(inj.distances(2.5, np.full(3, 0.3)), np.full(3, 0.3))
+
+
+def test_slack_cables_in_the_plant_hold_the_path_until_the_tension_task_restores_them() -> None:
+    """Winch homing errors of 5 mm leave two cables slack at the start (0 N in the plant)."""
+    exp, log = run("robot.errors.length_offset_std=0.005")
+    events = exp.controller.events
+    assert [e.kind for e in events] == ["slack", "tension_ok"]
+    assert np.min(log["tension"][0]) == 0.0  # truly slack in the plant
+    restored = events[1].time
+    assert restored > exp.scenario.trajectory.start_time  # the path had to wait
+    assert exp.controller.trajectory is not None
+    assert exp.controller.trajectory.start_time == pytest.approx(restored)
+    assert log["phase"][-1] == PHASES["arrived"]
+
+
+def test_saturation_is_reported() -> None:
+    from cdprfollow.experiment import run_experiment
+
+    result = run_experiment(load_scenario("acrobot", ["control.max_cable_velocity=0.004"]))
+    m = result.metrics
+    assert m["saturated_ticks"] > 0 and m["rate_limited_ticks"] >= 0
+    assert np.abs(result.log["u"]).max() <= 0.004 + 1e-12
+    saturated = result.log["saturation"] < 1.0
+    assert saturated.sum() == m["saturated_ticks"]

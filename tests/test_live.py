@@ -85,3 +85,9 @@ def test_run_experiment_with_live_leaves_pacing_out_of_the_wall_time() -> None:
     assert live.ticks == len(result.log) == 16
     assert live.idle_s > 0.0  # paced: 1.5 s simulated at 5× takes 0.3 s
     assert result.metrics["wall_time_s"] < 1.5 / 5.0
+
+
+def test_a_busy_port_is_a_one_line_error() -> None:
+    with LiveView(port=0) as first:
+        with pytest.raises(ScenarioError, match="cannot start the Foxglove server"):
+            LiveView(port=first.port).start()

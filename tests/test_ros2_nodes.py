@@ -160,6 +160,30 @@ class Bench:
         assert steps.max() <= max_step + 1e-9, "a command jumped beyond the acceleration limit"
 
 
+def test_cli_malformed_ros_args_is_one_line() -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "cdprfollow.cli", "ros2", "controller", "--ros-args",
+         "-p", "joint_states_topic:="],
+        capture_output=True, text=True, timeout=60, env=ros_env(next(_DOMAINS) % 200))
+    assert proc.returncode == 2
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("cdpr-follow: error: --ros-args: ") and "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("kind", ["PoseStamped", "PoseWithCovarianceStamped"])
+def test_tag_messages_round_trip(kind) -> None:
+    from cdprfollow import spatial
+
+    pose = spatial.make_pose(spatial.so3_exp([0.3, -0.2, 1.0]), [0.1, -0.4, 1.2])
+    msg = messages.pose_message(kind, pose, 12.5, "camera")
+    assert type(msg).__name__ == kind and msg.header.frame_id == "camera"
+    assert messages.stamp_seconds(msg.header.stamp) == pytest.approx(12.5)
+    assert np.allclose(messages.pose_of(msg), pose, atol=1e-12)
+    bad = messages.pose_message(kind, pose, 12.5, "camera")
+    (bad.pose.pose if kind != "PoseStamped" else bad.pose).position.x = float("nan")
+    assert messages.pose_of(bad) is None
+
+
 def test_watchdog_stops_the_platform_when_a_sensor_topic_is_cut(context, scenario) -> None:
     """Feed the controller node consistent inputs, then stop publishing sensor 2: the command
     ramps to zero within the acceleration limit and stays there."""
@@ -235,7 +259,7 @@ def test_sigterm_ramps_the_command_to_zero_before_exiting(scenario) -> None:
     domain = next(_DOMAINS) % 200
     proc = subprocess.Popen(
         [sys.executable, "-m", "cdprfollow.cli", "ros2", "controller", "--ros-args",
-         "-p", "autostart:=true", "-p", "joint_states_topic:="],
+         "-p", "autostart:=true", "-p", 'joint_states_topic:=""'],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=ros_env(domain))
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain)

@@ -24,6 +24,9 @@ Topics (message encoding in brackets):
   ``saturation`` (uniform scale of the velocity saturation).
 * ``/tensions`` — JSON ``cdprfollow.Tensions``: ``tension`` (N, per cable, the truth).
 
+Beside ``run.mcap``, ``foxglove_layout.json`` (Foxglove SDK layout format) arranges a 3D
+panel and plots of e1, e2, the commands and the tensions (:func:`layout_json`).
+
 Timestamps are the simulated time: log time = t in nanoseconds (a run starts at 0 s, shown
 by Foxglove as 1970-01-01 00:00:00 UTC).
 

@@ -16,6 +16,7 @@ import sys
 import threading
 from typing import Any, Callable
 
+from cdprfollow.errors import CdprFollowError
 from cdprfollow.ros2 import Ros2Unavailable, require_ros2
 
 EXIT_USAGE = 2
@@ -50,6 +51,22 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class RosArgumentError(CdprFollowError, ValueError):
+    """rcl refused the arguments after ``--ros-args``."""
+
+
+def _init(ros_args: list[str], **kwargs: Any) -> None:
+    """rclpy.init with the ``--ros-args`` part; a malformed one is a one-line error."""
+    import rclpy
+
+    try:
+        rclpy.init(args=["cdpr-follow", *ros_args], **kwargs)
+    except Exception as exc:  # rclpy raises its RCLError for a malformed argument
+        why = str(exc).split(", at ")[0].split(" Error: ")[0]
+        raise RosArgumentError(f"--ros-args: {why} (an empty string is written "
+                               f"name:=\"\")") from None
+
+
 def _spin(make_node: Callable[[], Any], ros_args: list[str],
           after_start: Callable[[Any], int | None] | None = None,
           done: Callable[[Any], bool] = lambda node: False) -> tuple[Any, int]:
@@ -58,7 +75,7 @@ def _spin(make_node: Callable[[], Any], ros_args: list[str],
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=["cdpr-follow", *ros_args], signal_handler_options=SignalHandlerOptions.NO)
+    _init(ros_args, signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
     previous = {s: signal.signal(s, lambda *_: stop.set())
                 for s in (signal.SIGINT, signal.SIGTERM)}
@@ -123,7 +140,7 @@ def run_lifecycle(target: str, transitions: list[str], timeout: float,
 
     from cdprfollow.ros2.lifecycle_client import change_state
 
-    rclpy.init(args=["cdpr-follow", *ros_args])
+    _init(ros_args)
     node = rclpy.create_node("cdpr_follow_lifecycle_client")
     try:
         for tr in transitions:
