@@ -49,6 +49,9 @@ def test_lost_sensor_keeps_distance_and_holds_orientation_then_resumes(nominal) 
     t, phase = log["t"], log["phase"]
     degraded = phase == PHASES["degraded"]
     assert degraded.any() and t[degraded].min() == pytest.approx(12.2)
+    # the log says which sensors the law used: 1 and 3 (bits 0 and 2)
+    assert (log["sensors_used"][degraded] == 0b101).all()
+    assert (log["sensors_used"][t < 12.0][t[t < 12.0] > 1.0] == 0b111).all()
     # distance kept (true beam distances, on the sensor ticks) and the platform held
     err = log["dist_err"][degraded]
     assert np.nanmax(np.abs(err)) < 6e-3
@@ -102,6 +105,8 @@ def test_camera_loss_stops_the_path_after_the_age_bound_and_resumes() -> None:
     t, phase = log["t"], log["phase"]
     fault = phase == PHASES["fault"]
     assert t[fault].min() == pytest.approx(stale.time)
+    assert (log["cam_age"][fault] > cfg.max_camera_age).all()  # the log says so
+    assert (log["cam_age"][(t > 1.0) & ~fault] <= cfg.max_camera_age).all()
     assert t[fault].max() < 14.2
     assert phase[-1] == PHASES["arrived"]
 

@@ -172,7 +172,9 @@ def test_both_models_agree_per_axis_on_the_default_scene() -> None:
     """Default calibration errors, the built-in scene at the end of the path (tags 1.5–1.75 m
     away): per camera axis, the RMS over calibration draws of the platform position error of
     the two models agree within a factor 2.5, and both have their worst axis along the depth
-    (the paper's "worse along the optical axis"). 40 draws: an RMS is known to ±11 %."""
+    (the paper's "worse along the optical axis"). 40 draws: an RMS is known to ±11 %. No
+    draw picks IPPE's wrong solution for the platform tag (≈ 90° off, ≥ 100 mm through the
+    mounting's lever arm), though its reprojection error is often the lower one."""
     from cdprfollow.experiment import build_camera, build_experiment, mp_tag_mounting
     from cdprfollow.scenario import load_scenario
     from cdprfollow.trajectory import target_pose_from_tag
@@ -184,12 +186,14 @@ def test_both_models_agree_per_axis_on_the_default_scene() -> None:
         mount = mp_tag_mounting(s)
         platform = target_pose_from_tag(world.tag_poses["target"], s.task.desired_distance)
         r_wc = world.camera.spec.pose[:3, :3]
-        errs = []
+        errs, rots = [], []
         for seed in range(40):
             cam = build_camera(s, world.camera.spec, world.surface,
                                np.random.default_rng(1000 + seed))
             est = cam.observe({**world.tag_poses, "mp": platform @ mount})["mp"] @ se3_inv(mount)
             errs.append(r_wc.T @ (est[:3, 3] - platform[:3, 3]))
+            rots.append(np.degrees(np.linalg.norm(so3_log(platform[:3, :3].T @ est[:3, :3]))))
+        assert max(rots) < 15.0, (model, max(rots))
         rms[model] = np.sqrt(np.mean(np.square(errs), axis=0))
         assert np.argmax(rms[model]) == 2, (model, rms[model])
     ratio = rms["statistical"] / rms["rendered"]

@@ -29,6 +29,10 @@ One row per control tick. Columns (SI units; poses as position + unit quaternion
   ``stamp_start``, ``stamp_target``: when each tag pose was measured (s; NaN: no stamp or
   tag) — with ``t`` and ``s_i``, every input of the tick, so that ``cdpr-follow replay`` can
   feed them through a controller again (docs/replay.md);
+* ``cam_age``: age of the platform-tag estimate the controller used (s; inf before the first);
+  ``sensors_used``: the distance sensors the law used, bit i−1 for sensor i (7: all three;
+  the bits of the sensors a fault excluded are clear); ``events``: number of fault events of
+  the tick (their text is in ``events.csv``, docs/faults.md);
 * then the plant's own signals, if it has any (``extra_columns``, from
   :attr:`Plant.diagnostic_names <cdprfollow.plants.base.Plant.diagnostic_names>`; the MuJoCo
   plant logs the platform's speed and its swing away from the quasi-static pose).
@@ -95,6 +99,7 @@ class RunLog:
             + [f"meas_{tag}_{k}" for tag in MEASURED_TAGS for k in _POSE]
             + [f"meas_tension_{i}" for i in c] + [f"meas_winch_{i}" for i in c]
             + [f"stamp_s_{i}" for i in s] + [f"stamp_{tag}" for tag in MEASURED_TAGS]
+            + ["cam_age", "sensors_used", "events"]
             + list(extra_columns)
         )
         self._n_extra = len(extra_columns)
@@ -190,6 +195,7 @@ class RunLog:
             self._nan_cables if meas.tensions is None else meas.tensions,
             self._nan_cables if meas.cable_lengths is None else meas.cable_lengths,
             self._nan_sensors if distance_stamps is None else distance_stamps, stamps,
+            [out.camera_age, _sensor_mask(out.sensors_in_use), len(out.events)],
         ]
         if self._n_extra:
             parts.append(plant.diagnostics())
@@ -281,6 +287,13 @@ class RunLog:
 
     def __len__(self) -> int:
         return len(self._raw)
+
+
+def _sensor_mask(mask: np.ndarray | None) -> float:
+    """Bit i set for sensor i + 1 in use (NaN when the controller did not say)."""
+    if mask is None:
+        return float("nan")
+    return float(sum(1 << i for i in np.flatnonzero(mask)))
 
 
 def _quaternions(flat_rotations: np.ndarray) -> np.ndarray:

@@ -52,7 +52,8 @@ the image.
 
 Default magnitudes are those of the paper's setup (see :class:`CameraSpec`); with them the
 platform position estimated in the estimated target frame is off by per-axis RMS of the order
-of the paper's (35, 50, 36) mm over random draws (``tests/test_camera.py`` checks it).
+of the paper's (35, 50, 36) mm over random draws (``tests/test_camera.py`` checks it), and
+per axis within a factor 1.5 of the rendered pipeline's (``tests/test_rendered_camera.py``).
 """
 
 from __future__ import annotations
@@ -196,8 +197,12 @@ class CameraSpec:
     5.3 µm; read out at 640 × 480 (2 × 2 binning, rows cropped) a pixel is 10.6 µm, so a 6 mm
     lens gives ``f = 6 mm / 10.6 µm ≈ 566 px`` (a 59° × 46° field of view) and the principal
     point is the image centre. These, the camera pose and all error magnitudes are chosen
-    (the paper publishes none of them), calibrated so that the platform position error in
-    the target frame has the paper's order, (35, 50, 36) mm, in its geometry.
+    (the paper publishes none of them). The calibration errors (focal, principal point,
+    distortion, printed size, mounting) are those of a lab calibration and are shared with
+    :class:`~cdprfollow.sensors.rendered.RenderedCamera`, which draws the same ones; the
+    model's own terms (extrinsic, apparent-size bias, tag normal) are set so that the two
+    cameras agree per axis (docs/experiment.md: within 1.5× on the default scene) and the
+    platform position error in the target frame has the paper's order, (35, 50, 36) mm.
 
     Every ``*_std`` is the standard deviation of a zero-mean normal draw; each vector error is
     drawn per axis with that σ. Errors named "per run" are drawn once, in
@@ -222,20 +227,25 @@ class CameraSpec:
             to be decoded (px); 8 px, two pixels per cell of a 36h11 tag's inner square.
         min_depth: a tag's corners must be at least this far in front of the camera (m).
         extrinsic_lateral_std: per run, error of the camera position along x_c, y_c (m);
-            5 mm: the reference tag's lateral position is well seen.
-        extrinsic_depth_std: per run, error of the camera position along z_c (m); 30 mm: the
-            reference tag's depth has the same weakness as every tag's.
-        extrinsic_rotation_std: per run, rotation error of the camera (rad); 1°, mostly the
-            reference tag's normal error.
-        focal_std: per run, relative focal-length error ε_f (–); 0.5 %.
-        principal_point_std: per run, principal-point error δc_x, δc_y (px); 2 px.
-        distortion_std: per run, radial distortion residual k (normalised units); 0.01.
-        size_std: per run and tag, relative printed-size error ε_s (–); 0.5 % (printer
+            5 mm: the reference tag's offline position (laid by hand, measured with a tape).
+        extrinsic_depth_std: per run, error of the camera position along z_c (m); 20 mm: the
+            reference tag's depth (1.2 m away) has the same weakness as every tag's.
+        extrinsic_rotation_std: per run, rotation error of the camera (rad); 0.25°. The camera
+            pose comes from the reference tag seen with the same intrinsics, so most of a
+            principal-point error cancels there, and the reference's own 1° error pivots
+            about the reference tag, 0.3–0.6 m from the working area (≈ 7 mm at 1.5 m).
+        focal_std: per run, relative focal-length error ε_f (–); 1 %, the upper end of a
+            checkerboard calibration of a 640 × 480 camera (0.3–1 %).
+        principal_point_std: per run, principal-point error δc_x, δc_y (px); 4 px (a few px
+            for such a calibration).
+        distortion_std: per run, radial distortion residual k (normalised units); 0.02.
+        size_std: per run and tag, relative printed-size error ε_s (–); 1 % (printer
             scaling).
         size_bias_std: per run and tag, bias b of the apparent side length (px); 0.5 px,
-            about 2 % of the ≈ 25 px the tags span at 1.5–1.8 m.
+            about 2 % of the ≈ 25 px the tags span at 1.5–1.8 m (the rendered pipeline's
+            detector shrinks such tags by ≈ 0.7 px).
         normal_std: per run and tag, tilt error of the tag normal about each in-plane axis,
-            at normal incidence (rad); 6.5°. Small tags (≈ 25 px) fix their tilt poorly. It is
+            at normal incidence (rad); 2°, the rendered pipeline's (2–3° in all). It is
             divided by ``cos φ`` at a viewing angle φ.
         normal_yaw_std: per run and tag, rotation error about the tag normal (rad); 0.5°:
             the in-plane orientation is fixed by the sides, well seen.
