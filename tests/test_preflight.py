@@ -89,17 +89,32 @@ def test_an_unsettled_start_is_delayed_then_refused() -> None:
 
 @pytest.mark.parametrize("seed", range(6))
 def test_vertex_enumeration_equals_the_lp(robot, seed: int) -> None:
-    """The fast margin of the pre-flight is the LP's, over random poses of the workspace."""
+    """The vertex enumeration of Cdpr.tension_feasibility gives HiGHS's margin, over random
+    poses of the workspace, and tensions that balance the weight within the margin."""
+    from scipy.optimize import linprog
+
     from cdprfollow import spatial
-    from cdprfollow.preflight import max_tension_margin
+    from cdprfollow.cdpr import vertex_tension_margin
 
     rng = np.random.default_rng(seed)
     for _ in range(20):
         p = np.array([0.6, 0.5, 0.3]) + rng.uniform(-0.5, 0.5, 3) * [1.0, 1.0, 0.4]
         r = LEVEL @ spatial.so3_exp(rng.normal(0.0, 0.2, 3))
         pose = spatial.make_pose(r, p)
-        lp = robot.tension_feasibility(pose).margin
-        fast = max_tension_margin(robot.jacobian(pose), robot.gravity_wrench(pose),
-                                  robot.tension_min, robot.tension_max)
+        a, g = robot.jacobian(pose), robot.gravity_wrench(pose)
+        m = a.shape[0]
+        cost = np.zeros(m + 1)
+        cost[-1] = -1.0
+        eye, ones = np.eye(m), np.ones((m, 1))
+        lp = linprog(cost, A_ub=np.vstack([np.hstack([eye, ones]), np.hstack([-eye, ones])]),
+                     b_ub=np.concatenate([np.full(m, robot.tension_max),
+                                          np.full(m, -robot.tension_min)]),
+                     A_eq=np.hstack([a.T, np.zeros((6, 1))]), b_eq=g,
+                     bounds=[(None, None)] * (m + 1), method="highs")
+        fast = vertex_tension_margin(a, g, robot.tension_min, robot.tension_max)
         assert fast is not None
-        assert fast == pytest.approx(lp, abs=1e-6)
+        margin, tensions = fast
+        assert margin == pytest.approx(lp.x[-1], abs=1e-6)
+        np.testing.assert_allclose(a.T @ tensions, g, atol=1e-9)
+        assert tensions.min() >= robot.tension_min + margin - 1e-9
+        assert tensions.max() <= robot.tension_max - margin + 1e-9

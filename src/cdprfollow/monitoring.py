@@ -174,6 +174,7 @@ class DistanceMonitor:
         self._inconsistent = np.zeros(n, dtype=bool)
         xy = self.positions[:, :2]
         self._design = np.column_stack([np.ones(n), xy])
+        self._fits: dict[bytes, np.ndarray] = {}
 
     @property
     def n(self) -> int:
@@ -263,7 +264,9 @@ class DistanceMonitor:
                 deltas[i] = raw - held.value
         if len(deltas) < 3:
             return set()
-        median = float(np.median(list(deltas.values())))
+        ordered = sorted(deltas.values())
+        k = len(ordered)
+        median = ordered[k // 2] if k % 2 else 0.5 * (ordered[k // 2 - 1] + ordered[k // 2])
         return {i for i, d in deltas.items() if abs(d - median) > self.config.max_relative_jump}
 
     def _check(self, i: int, raw: float, stamp: float, check_stuck: bool,
@@ -310,7 +313,11 @@ class DistanceMonitor:
     def _consistency(self, values: np.ndarray, fresh: np.ndarray) -> np.ndarray:
         """Mask of the one sensor to exclude when the echoes' plane tilts too much."""
         idx = np.flatnonzero(fresh)
-        coef, *_ = np.linalg.lstsq(self._design[idx], values[idx], rcond=None)
+        key = idx.tobytes()
+        fit = self._fits.get(key)
+        if fit is None:  # least squares of the plane z = c0 + c1 x + c2 y, one per sensor set
+            fit = self._fits[key] = np.linalg.pinv(self._design[idx])
+        coef = fit @ values[idx]
         tilt = math.degrees(math.atan(math.hypot(coef[1], coef[2])))
         out = np.zeros(self.n, dtype=bool)
         if tilt > self.config.max_relative_tilt_deg:

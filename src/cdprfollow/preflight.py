@@ -5,16 +5,14 @@ so the flown line can be off by the camera's error. Before the platform moves, e
 of the straight line is checked, together with the poses displaced by ± ``position_margin``
 along each axis of F_w, for a balancing tension distribution within
 ``[tension_min + tension_margin, tension_max − tension_margin]`` (the linear program of
-:meth:`cdprfollow.cdpr.Cdpr.tension_feasibility`). The run-time tension monitor of the
+:meth:`cdprfollow.cdpr.Cdpr.tension_feasibility`, solved by vertex enumeration in about 1 ms). The run-time tension monitor of the
 controller covers what this cannot see (the true surface, the true robot).
 """
 
 from __future__ import annotations
 
-import itertools
 import math
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 
@@ -82,11 +80,6 @@ def check_line(robot: Cdpr, start: np.ndarray, goal: np.ndarray, rotation: np.nd
         for d in offsets:
             pose = spatial.make_pose(rotation, p + d)
             checked += 1
-            fast = max_tension_margin(robot.jacobian(pose), robot.gravity_wrench(pose),
-                                      robot.tension_min, robot.tension_max)
-            if fast is not None and fast >= tension_margin:
-                worst = min(worst, fast)
-                continue
             res = robot.tension_feasibility(pose, margin=tension_margin)
             worst = min(worst, res.margin)
             if not res.feasible:
@@ -112,52 +105,6 @@ def require_line(robot: Cdpr, start: np.ndarray, goal: np.ndarray, rotation: np.
     if not res.feasible:
         raise InfeasibleError(f"pre-flight: {res.message}")
     return res
-
-
-@lru_cache(maxsize=8)
-def _vertex_sets(rows: int, size: int) -> np.ndarray:
-    return np.array(list(itertools.combinations(range(rows), size)), dtype=np.intp)
-
-
-def max_tension_margin(a: np.ndarray, g: np.ndarray, tension_min: float, tension_max: float,
-                       max_vertices: int = 5000) -> float | None:
-    """Largest margin s of :meth:`Cdpr.tension_feasibility`, by vertex enumeration.
-
-    The balancing tensions are t = t_p + N z (t_p the least-norm solution of Aᵀ t = g, N an
-    orthonormal basis of ker Aᵀ), so the LP ``max s`` subject to
-    ``tension_min + s ≤ t ≤ tension_max − s`` lives in k + 1 = m − 5 variables (3 for eight
-    cables). Its optimum is a vertex: k + 1 active constraints out of 2m, all enumerated and
-    solved at once (560 systems of 3×3 for eight cables, ≈ 50× faster than the general LP).
-
-    Args:
-        a: forward Jacobian A (m×6) at the pose.
-        g: the wrench the cables must balance (6,), as in ``Aᵀ t = g``.
-        tension_min: lowest admissible tension (N).
-        tension_max: highest admissible tension (N).
-        max_vertices: above this many candidate vertices, give up (None).
-
-    Returns:
-        The largest margin (N), or None when the pose is singular (rank Aᵀ < 6) or the
-        enumeration too large — the caller then solves the LP.
-    """
-    m, n = a.shape
-    u, sv, vt = np.linalg.svd(a.T)
-    if sv[-1] <= 1e-9 * sv[0]:
-        return None
-    k = m - n
-    if k == 0 or math.comb(2 * m, k + 1) > max_vertices:
-        return None
-    t_p = vt[:n].T @ ((u.T @ g) / sv)
-    basis = vt[n:].T
-    ones = np.ones((m, 1))
-    gmat = np.vstack([np.hstack([-basis, ones]), np.hstack([basis, ones])])
-    h = np.concatenate([t_p - tension_min, tension_max - t_p])
-    sets = _vertex_sets(2 * m, k + 1)
-    gs, hs = gmat[sets], h[sets]
-    ok = np.abs(np.linalg.det(gs)) > 1e-12
-    x = np.linalg.solve(gs[ok], hs[ok][..., None])[..., 0]
-    feasible = (x @ gmat.T <= h + 1e-9).all(axis=1)
-    return float(x[feasible, -1].max()) if feasible.any() else None
 
 
 def _binding_cables(robot: Cdpr, tensions: np.ndarray, margin: float) -> str:
