@@ -64,7 +64,7 @@ def test_cli_replay_writes_commands_figures_and_report(run_dir, tmp_path, capsys
                  "--set", "task.settling_time=2.0"]) == 0
     printed = capsys.readouterr().out
     assert "against the recorded commands" in printed
-    for name in ("commands.csv", "replay.json", "replay.md", "replay.html",
+    for name in ("commands.csv", "events.csv", "replay.json", "replay.md", "replay.html",
                  "replay_commands.png", "replay_e1.png", "replay_e2.png"):
         assert (out / name).stat().st_size > 0, name
     summary = json.loads((out / "replay.json").read_text())

@@ -116,6 +116,9 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         print(f"  against the recorded commands: max |Δl̇| "
               f"{sm['max_abs_difference_m_s'] * 1e3:.3g} mm/s, RMS "
               f"{sm['rms_difference_m_s'] * 1e3:.3g} mm/s")
+    if sm.get("events"):
+        print("  fault events: " + ", ".join(f"{k} {v}" for k, v in sm["event_kinds"].items())
+              + f" ({out / 'events.csv'})")
     for note in sm["notes"]:
         print(f"  note: {note}")
     print(f"commands: {out / 'commands.csv'}"

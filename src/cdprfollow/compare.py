@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from cdprfollow.controller import LAWS
+from cdprfollow.files import atomic_path, write_text_atomic
 from cdprfollow.sweep import SweepError, SweepSummary, load_results, run_sweep
 
 SUMMARY_METRICS: tuple[tuple[str, str], ...] = (
@@ -161,7 +162,8 @@ def comparison_figure(rows: list[dict[str, Any]], laws: Sequence[str], path: Pat
         ax.grid(True, which="both", alpha=0.3)
     if title:
         fig.suptitle(title)
-    fig.savefig(path, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
 
 
@@ -193,7 +195,7 @@ def run_compare(scenario: str, laws: Sequence[str], seeds: Sequence[int], out: P
     summary = summarise(rows, laws)
     md = summary_markdown(scenario, summary, list(seeds), overrides)
     summary_path = out / "summary.md"
-    summary_path.write_text(md, encoding="utf-8")
+    write_text_atomic(summary_path, md)
     fig_path = out / "comparison.png"
     if figure:
         comparison_figure(rows, laws, fig_path, title=f"{scenario}: {len(seeds)} seeds per law")

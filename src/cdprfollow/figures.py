@@ -12,6 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from cdprfollow import spatial  # noqa: E402
+from cdprfollow.files import atomic_path  # noqa: E402
 from cdprfollow.log import RunLog  # noqa: E402
 from cdprfollow.surfaces import Surface  # noqa: E402
 
@@ -40,7 +41,8 @@ def _finish_time_axes(ax: Any, metrics: dict[str, Any], path_start: float, ylabe
 
 def _save(fig: Any, path: Path) -> Path:
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    with atomic_path(path) as tmp:  # a reader never sees half a PNG
+        fig.savefig(tmp, dpi=120)
     plt.close(fig)
     return path
 

@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Mapping
@@ -85,7 +84,7 @@ def available() -> bool:
     """Whether the Foxglove SDK (the ``foxglove`` extra) is installed."""
     try:
         import foxglove  # noqa: F401
-        import foxglove.channels  # noqa: F401
+        import foxglove.channels  # noqa: F401 — the SDK with its channels
     except ImportError:
         return False
     return True
@@ -581,20 +580,21 @@ def write_mcap(path: str | Path, scene: StaticScene, ticks: list[Tick],
     Returns:
         The path written.
     """
+    from cdprfollow.files import atomic_path
+
     fg = _import_foxglove()
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    context = fg.Context()
-    writer = fg.open_mcap(tmp, allow_overwrite=True, context=context)
-    try:
-        publisher = FoxglovePublisher(context, scene)
-        for tick in ticks:
-            publisher.publish(tick)
-        if metadata:
-            writer.write_metadata("run", {str(k): str(v) for k, v in metadata.items()})
-    finally:
-        writer.close()
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        context = fg.Context()
+        writer = fg.open_mcap(tmp, allow_overwrite=True, context=context)
+        try:
+            publisher = FoxglovePublisher(context, scene)
+            for tick in ticks:
+                publisher.publish(tick)
+            if metadata:
+                writer.write_metadata("run", {str(k): str(v) for k, v in metadata.items()})
+        finally:
+            writer.close()
     return path
 
 
@@ -656,7 +656,9 @@ def run_mcap(exp: Experiment, log: RunLog, out_dir: Path) -> str:
         write_run_mcap(exp, log, path)
         text = layout_json(log.n_sensors, log.n_cables)
         if text is not None:
-            layout.write_text(text + "\n", encoding="utf-8")
+            from cdprfollow.files import write_text_atomic
+
+            write_text_atomic(layout, text + "\n")
     else:
         for stale in (path, layout):
             if stale.exists():

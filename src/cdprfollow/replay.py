@@ -251,6 +251,8 @@ class ReplayResult:
         log: the recorded log replayed.
         summary: the numbers of ``replay.json``.
         out_dir: where the outputs were written (None: in memory).
+        events: the controller's fault events during the replay (input monitor, start
+            checks, pre-flight), in time order.
     """
 
     t: np.ndarray
@@ -263,6 +265,7 @@ class ReplayResult:
     log: RecordedLog
     summary: dict[str, Any]
     out_dir: Path | None = None
+    events: list[Any] = field(default_factory=list)
 
 
 def replay_scenario(log_path: str | Path, scenario: str | Path | None = None,
@@ -382,6 +385,7 @@ def run_replay(log_path: str | Path, out_dir: str | Path | None = None, *,
     wps = np.full((k_ticks, 3), np.nan)
     sat = np.ones(k_ticks)
     phases: list[str] = []
+    events: list[Any] = []
     for k in range(k_ticks):
         tags = {name: poses[k] for name, poses in rec.tags.items()
                 if np.all(np.isfinite(poses[k]))}
@@ -407,8 +411,13 @@ def run_replay(log_path: str | Path, out_dir: str | Path | None = None, *,
             wps[k] = out.waypoint.position
         sat[k] = out.saturation
         phases.append(out.phase)
+        events.extend(getattr(out, "events", ()))
     summary = _summary(s, rec, commands, e1, e2, phases, overrides)
-    result = ReplayResult(rec.t, phases, commands, e1, e2, wps, sat, rec, summary, out_dir)
+    summary["events"] = len(events)
+    summary["event_kinds"] = {kind: [e.kind for e in events].count(kind)
+                              for kind in dict.fromkeys(e.kind for e in events)}
+    result = ReplayResult(rec.t, phases, commands, e1, e2, wps, sat, rec, summary, out_dir,
+                          events)
     if out_dir is not None:
         write_outputs(result, make_figures=make_figures)
     return result
@@ -474,7 +483,10 @@ def write_outputs(result: ReplayResult, make_figures: bool = True) -> None:
     rec = result.log.commands
     if rec is not None:
         header += [f"recorded_u_{i}" for i in range(1, m + 1)]
-    with open(out / "commands.csv", "w", newline="", encoding="utf-8") as f:
+    from cdprfollow.files import atomic_path, events_csv, write_text_atomic
+
+    with atomic_path(out / "commands.csv") as tmp, \
+            open(tmp, "w", newline="", encoding="utf-8") as f:
         f.write(",".join(header) + "\n")
         for k in range(result.t.size):
             row = ([result.t[k], PHASES.get(result.phase[k], math.nan)]
@@ -482,8 +494,9 @@ def write_outputs(result: ReplayResult, make_figures: bool = True) -> None:
                    + list(result.e1[k]) + list(result.e2[k]) + list(result.waypoints[k])
                    + [result.saturation[k]] + (list(rec[k]) if rec is not None else []))
             f.write(",".join(repr(float(v)) for v in row) + "\n")
-    (out / "replay.json").write_text(json.dumps(_jsonable(result.summary), indent=2) + "\n",
-                                     encoding="utf-8")
+    write_text_atomic(out / "events.csv", events_csv(result.events))
+    write_text_atomic(out / "replay.json", json.dumps(_jsonable(result.summary), indent=2)
+                      + "\n")
     if make_figures:
         plot_commands(result.t, result.commands, rec, out / "replay_commands.png")
         plot_errors(result.t, result.e1, result.log.e1, "e1", out / "replay_e1.png")
@@ -584,7 +597,10 @@ def write_replay_report(out_dir: Path, summary: dict[str, Any]) -> tuple[Path, P
             ("phases", ", ".join(f"{k} {v}" for k, v in summary["phases"].items())),
             ("largest command (mm/s)", f(summary["max_abs_command_m_s"] * 1e3)),
             ("final max |e1| (mm)", f(summary["final_max_abs_e1_mm"])),
-            ("final position part of e2 (mm)", f(summary["final_position_e2_mm"]))]
+            ("final position part of e2 (mm)", f(summary["final_position_e2_mm"])),
+            ("fault events (events.csv)", ", ".join(f"{k} {v}" for k, v in
+                                                    summary.get("event_kinds", {}).items())
+             or "none")]
     if summary.get("recorded_commands"):
         d = summary["max_abs_difference_m_s"]
         rows += [("largest recorded command (mm/s)", f(summary["max_abs_recorded_m_s"] * 1e3)),
@@ -599,7 +615,9 @@ def write_replay_report(out_dir: Path, summary: dict[str, Any]) -> tuple[Path, P
     md += ["", "## Figures", ""] + [f"### {title}\n\n![{title}]({name})\n"
                                     for name, title in FIGURES if (out_dir / name).exists()]
     md_path = out_dir / "replay.md"
-    md_path.write_text("\n".join(md) + "\n", encoding="utf-8")
+    from cdprfollow.files import write_text_atomic
+
+    write_text_atomic(md_path, "\n".join(md) + "\n")
     body = ["<p class=lead>The recorded measurements fed through the controller with this "
             "replay's settings: the commands it would have sent.</p>",
             html_table(["quantity", "value"], rows)]
@@ -610,7 +628,7 @@ def write_replay_report(out_dir: Path, summary: dict[str, Any]) -> tuple[Path, P
     body += [f"<figure>{img_tag(out_dir / name)}<figcaption>{_esc(title)}</figcaption></figure>"
              for name, title in FIGURES if (out_dir / name).exists()]
     html_path = out_dir / "replay.html"
-    html_path.write_text(html_page("cdpr-follow replay", "\n".join(body)), encoding="utf-8")
+    write_text_atomic(html_path, html_page("cdpr-follow replay", "\n".join(body)))
     return md_path, html_path
 
 

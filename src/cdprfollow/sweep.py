@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from cdprfollow.errors import CdprFollowError
+from cdprfollow.files import write_text_atomic
 
 CONNECT_TIMEOUT = "10s"
 """How long ``--scheduler`` waits for the Dask scheduler to answer."""
@@ -439,7 +440,7 @@ def run_sweep(scenario: str, grid: dict[str, list[str]], seeds: Sequence[int], o
     elif path.exists() and path.stat().st_size > 0:
         raise SweepError(f"--out {out}: {results_name} exists without {meta_path.name}; "
                          f"choose another directory")
-    meta_path.write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
+    write_text_atomic(meta_path, json.dumps(meta, indent=2) + "\n")
 
     if path.exists():
         _drop_partial_line(path)
