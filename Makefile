@@ -11,7 +11,7 @@ $(VENV)/bin/activate:
 	$(PY) -m pip install -q --upgrade pip
 
 install: $(VENV)/bin/activate
-	$(PY) -m pip install -q -e .
+	$(PY) -m pip install -q -e ".[foxglove]"
 
 install-test: $(VENV)/bin/activate
 	$(PY) -m pip install -q -e ".[test,bench,ros2]"

@@ -27,7 +27,7 @@ EXACT = 1e-12
 # Camera in front of the 1.2 m cell looking down into it; the target tag on the panel, its
 # normal tilted 20° about x_w towards −y (towards the camera); the platform s* = 0.2 m above
 # it, parallel to it; the 64 mm tag on the platform's side face that looks at the camera.
-EYE = (-0.15, -0.65, 0.85)  # the built-in scenario's camera
+EYE = (-0.3, -0.6, 0.85)  # the built-in scenario's camera
 LOOK = (0.5, 0.45, 0.2)
 PAPER_OFFSETS_MM = np.array([35.0, 50.0, 36.0])  # §III-C, Fig. 8
 # ᵖT_tag of the MP tag: at (0, 0.09, −0.075) m, z_tag = +y_p, x_tag = x_p (so y_tag = −z_p).
@@ -504,3 +504,26 @@ def test_tag_and_camera_arguments() -> None:
                           np.random.RandomState(0))  # type: ignore[arg-type]
     obs = TagObservation("a", np.eye(4))
     assert obs.name == "a"
+
+
+def test_scenario_calibration_defaults_are_the_models_defaults() -> None:
+    """One set of numbers: the scenario's calibration errors are CameraSpec's and RenderSpec's
+    defaults, and the built cameras draw them (times ``camera.error_scale``)."""
+    from cdprfollow.experiment import build_experiment
+    from cdprfollow.scenario import load_scenario
+    from cdprfollow.sensors.rendered import RenderSpec
+
+    c = load_scenario("acrobot").camera
+    spec, render = CameraSpec(pose=np.eye(4)), RenderSpec()
+    assert (c.focal_std, c.principal_point_std, c.distortion_std, c.print_size_std,
+            c.mount_position_std) == (spec.focal_std, spec.principal_point_std,
+                                      spec.distortion_std, spec.size_std,
+                                      spec.mount_position_std)
+    assert math.radians(c.mount_rotation_std_deg) == pytest.approx(spec.mount_rotation_std)
+    assert (c.reference_position_std, c.blur) == (render.reference_position_std,
+                                                 render.blur_sigma)
+    assert math.radians(c.reference_rotation_std_deg) == pytest.approx(
+        render.reference_rotation_std)
+    built = build_experiment(load_scenario("acrobot", ["camera.focal_std=0.03",
+                                                       "camera.error_scale=0.5"])).world.camera
+    assert built.spec.focal_std == pytest.approx(0.015)

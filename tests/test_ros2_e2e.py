@@ -5,7 +5,6 @@ in-process run. The command latency is measured and printed (not asserted beyond
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -16,6 +15,7 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 
 from cdprfollow.experiment import run_experiment  # noqa: E402
+from cdprfollow.ros2.domain import isolated_environment, reserve_domain  # noqa: E402
 from cdprfollow.ros2.lifecycle_client import change_state, get_state  # noqa: E402
 from cdprfollow.scenario import load_scenario  # noqa: E402
 
@@ -39,11 +39,16 @@ def _stop(proc: subprocess.Popen) -> int:
     return proc.returncode
 
 
-def test_paper_experiment_over_ros2(tmp_path: Path) -> None:
-    domain = 150 + os.getpid() % 50
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               PYTHONUNBUFFERED="1")
-    env.pop("ROS_LOCALHOST_ONLY", None)
+@pytest.fixture
+def domain():
+    """A ROS domain id no other process on this machine uses meanwhile."""
+    with reserve_domain() as d:
+        yield d
+
+
+def test_paper_experiment_over_ros2(tmp_path: Path, domain: int, monkeypatch) -> None:
+    env = isolated_environment(domain)
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # this process too
     out = tmp_path / "sim"
     latency_file = tmp_path / "latency.json"
     sim = _start(["sim", "--ros-args", "-p", f"out_dir:={out}"], env, tmp_path / "sim.log")

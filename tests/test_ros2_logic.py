@@ -318,3 +318,12 @@ def test_examples_are_well_formed() -> None:
         known = {p.name for p in table}
         names = set(flat(data[node]["ros__parameters"]))
         assert names <= known, names - known
+
+
+def test_reserved_domains_are_distinct() -> None:
+    from cdprfollow.ros2.domain import isolated_environment, reserve_domain
+
+    with reserve_domain(start=5) as a, reserve_domain(start=5) as b:
+        assert a != b and 1 <= a <= 101 and 1 <= b <= 101
+    env = isolated_environment(a, {"ROS_LOCALHOST_ONLY": "1"})
+    assert env["ROS_DOMAIN_ID"] == str(a) and "ROS_LOCALHOST_ONLY" not in env

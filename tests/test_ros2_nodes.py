@@ -3,8 +3,6 @@ platform when a sensor topic is cut."""
 
 from __future__ import annotations
 
-import itertools
-import os
 import subprocess
 import sys
 import time
@@ -22,24 +20,19 @@ from std_msgs.msg import Float64MultiArray  # noqa: E402
 
 from cdprfollow.ros2 import messages  # noqa: E402
 from cdprfollow.ros2.controller_node import ControllerNode  # noqa: E402
+from cdprfollow.ros2.domain import isolated_environment, reserve_domain  # noqa: E402
 from cdprfollow.ros2.sim_core import SimCore  # noqa: E402
 from cdprfollow.scenario import load_scenario  # noqa: E402
 
-_DOMAINS = itertools.count(100 + os.getpid() % 50)
-
-
-def ros_env(domain: int) -> dict[str, str]:
-    """Environment of a ROS process isolated on this machine."""
-    env = dict(os.environ)
-    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               PYTHONUNBUFFERED="1")
-    env.pop("ROS_LOCALHOST_ONLY", None)
-    return env
+@pytest.fixture
+def domain():
+    """A ROS domain id no other process on this machine uses meanwhile."""
+    with reserve_domain() as d:
+        yield d
 
 
 @pytest.fixture
-def context(monkeypatch):
-    domain = next(_DOMAINS) % 200
+def context(monkeypatch, domain):
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain)
@@ -70,11 +63,11 @@ def test_bad_parameter_fails_configure_with_its_name(context, scenario, name, va
         node.destroy_node()
 
 
-def test_cli_node_with_a_bad_parameter_exits_with_a_clear_message() -> None:
+def test_cli_node_with_a_bad_parameter_exits_with_a_clear_message(domain) -> None:
     proc = subprocess.run(
         [sys.executable, "-m", "cdprfollow.cli", "ros2", "controller", "--ros-args",
          "-p", "autostart:=true", "-p", "control_rate:=-5.0"],
-        capture_output=True, text=True, timeout=60, env=ros_env(next(_DOMAINS) % 200))
+        capture_output=True, text=True, timeout=60, env=isolated_environment(domain))
     assert proc.returncode == 2, proc.stderr
     last = proc.stderr.strip().splitlines()[-1]
     assert last == ("cdpr-follow: error: configure failed: parameter control_rate: expected "
@@ -160,11 +153,11 @@ class Bench:
         assert steps.max() <= max_step + 1e-9, "a command jumped beyond the acceleration limit"
 
 
-def test_cli_malformed_ros_args_is_one_line() -> None:
+def test_cli_malformed_ros_args_is_one_line(domain) -> None:
     proc = subprocess.run(
         [sys.executable, "-m", "cdprfollow.cli", "ros2", "controller", "--ros-args",
          "-p", "joint_states_topic:="],
-        capture_output=True, text=True, timeout=60, env=ros_env(next(_DOMAINS) % 200))
+        capture_output=True, text=True, timeout=60, env=isolated_environment(domain))
     assert proc.returncode == 2
     last = proc.stderr.strip().splitlines()[-1]
     assert last.startswith("cdpr-follow: error: --ros-args: ") and "Traceback" not in proc.stderr
@@ -251,16 +244,15 @@ def test_sim_node_publishes_the_robot(context, scenario) -> None:
     assert len(cables.points) == 16 and len(cables.colors) == 16
 
 
-def test_sigterm_ramps_the_command_to_zero_before_exiting(scenario) -> None:
+def test_sigterm_ramps_the_command_to_zero_before_exiting(scenario, domain) -> None:
     """The controller in its own process, moving; SIGTERM: the last commands it publishes
     ramp to zero within the acceleration limit, and it exits with status 0."""
     import signal
 
-    domain = next(_DOMAINS) % 200
     proc = subprocess.Popen(
         [sys.executable, "-m", "cdprfollow.cli", "ros2", "controller", "--ros-args",
          "-p", "autostart:=true", "-p", 'joint_states_topic:=""'],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=ros_env(domain))
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=isolated_environment(domain))
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain)
     bench = Bench(ctx, scenario, in_process=False)

@@ -137,9 +137,17 @@ def fault_injector(s: Scenario) -> FaultInjector | None:
 def build_camera(s: Scenario, spec: CameraSpec, surface: Surface,
                  rng: np.random.Generator) -> Camera:
     """The camera of ``camera.model``: the statistical model, or rendered frames with a real
-    AprilTag detector (:mod:`cdprfollow.sensors.rendered`, needs OpenCV)."""
+    AprilTag detector (:mod:`cdprfollow.sensors.rendered`, needs OpenCV). Both draw the
+    scenario's calibration errors (``camera.focal_std`` … ``camera.mount_rotation_std_deg``,
+    times ``camera.error_scale``); the rendered frames show the platform's body."""
     tags = [TagSpec("start", s.tags.start.size), TagSpec("target", s.tags.target.size),
             TagSpec("mp", s.tags.mp_size, on_platform=True)]
+    c, k = s.camera, s.camera.error_scale
+    spec = dataclasses.replace(  # the calibration errors both models draw, from the scenario
+        spec, focal_std=c.focal_std * k, principal_point_std=c.principal_point_std * k,
+        distortion_std=c.distortion_std * k, size_std=c.print_size_std * k,
+        mount_position_std=c.mount_position_std * k,
+        mount_rotation_std=math.radians(c.mount_rotation_std_deg) * k)
     if s.camera.model == "rendered":
         try:
             from cdprfollow.sensors.rendered import RenderedCamera, RenderSpec
@@ -147,11 +155,10 @@ def build_camera(s: Scenario, spec: CameraSpec, surface: Surface,
             raise ScenarioError("camera.model: 'rendered' needs OpenCV; install it with "
                                 "pip install 'cdpr-follow[camera]'") from exc
         reference = tag_pose_on_surface(surface, s.tags.reference.xy, s.tags.reference.yaw_deg)
-        k = s.camera.error_scale
-        defaults = RenderSpec()
-        render = RenderSpec(noise_std=s.camera.pixel_noise * k,
-                            reference_position_std=defaults.reference_position_std * k,
-                            reference_rotation_std=defaults.reference_rotation_std * k)
+        render = RenderSpec(noise_std=c.pixel_noise * k, blur_sigma=c.blur,
+                            reference_position_std=c.reference_position_std * k,
+                            reference_rotation_std=math.radians(c.reference_rotation_std_deg)
+                            * k)
         return RenderedCamera(spec, tags, rng, reference, s.tags.reference.size, render,
                               platform_size=robots.ACROBOT_PLATFORM_SIZE,
                               platform_mounting=mp_tag_mounting(s))

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from cdprfollow.files import write_text_atomic
 from cdprfollow.metrics import PAPER
 
 
@@ -146,7 +147,7 @@ def write_report(out_dir: Path, scenario_name: str, metrics: dict[str, Any],
     md += [f"### {title}\n\n![{title}]({name})\n" for name, title in FIGURES
            if (out_dir / name).exists()]
     md_path = out_dir / "report.md"
-    md_path.write_text("\n".join(md) + "\n", encoding="utf-8")
+    write_text_atomic(md_path, "\n".join(md) + "\n")
 
     n_pass = sum(c.passed for c in checks)
     cards = [
@@ -181,7 +182,7 @@ def write_report(out_dir: Path, scenario_name: str, metrics: dict[str, Any],
         body.append("<h2>Figures</h2><div class=figures>" + "".join(figs) + "</div>")
     page = html_page(f"cdpr-follow run: {scenario_name}", "\n".join(body))
     html_path = out_dir / "report.html"
-    html_path.write_text(page, encoding="utf-8")
+    write_text_atomic(html_path, page)
     return md_path, html_path
 
 

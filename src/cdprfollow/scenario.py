@@ -202,8 +202,8 @@ class CameraConfig:
         "chosen")
     pixel_noise: float = _f(2.0, "gray levels", "sensor noise of the rendered frames (0–255 "
                             "scale)", "chosen", minimum=0.0)
-    position: list[float] = _f([-0.15, -0.65, 0.85], "m", "optical centre in F_w (in front of "
-                               "the cell and 0.75 m to the side of the path, so that the "
+    position: list[float] = _f([-0.3, -0.6, 0.85], "m", "optical centre in F_w (in front of "
+                               "the cell and 0.9 m to the side of the path, so that the "
                                "platform's body never hides the target tag behind it; tags "
                                "1.2–1.8 m away)", "chosen")
     look_at: list[float] = _f([0.5, 0.45, 0.2], "m", "point on the optical axis", "chosen")
@@ -212,6 +212,33 @@ class CameraConfig:
     latency: float = _f(0.0, "s", "delay from frame to controller", "chosen", minimum=0.0)
     error_scale: float = _f(1.0, "1", "multiplies every error std of the camera model (0: a "
                             "perfect camera)", "chosen", minimum=0.0)
+    focal_std: float = _f(0.01, "1", "calibration: relative std of the focal-length error, both "
+                          "models (a checkerboard calibration of a 640×480 camera leaves "
+                          "0.3–1 %)", "chosen", minimum=0.0)
+    principal_point_std: float = _f(4.0, "px", "calibration: std of the principal-point error "
+                                    "per axis, both models (a few px)", "chosen", minimum=0.0)
+    distortion_std: float = _f(0.02, "1", "calibration: std of the radial-distortion residual "
+                               "k1 (normalised image units), both models", "chosen",
+                               minimum=0.0)
+    print_size_std: float = _f(0.01, "1", "relative std of each tag's printed-size error "
+                               "(printer scaling), both models", "chosen", minimum=0.0)
+    mount_position_std: float = _f(0.003, "m", "std of the platform tag's mounting position "
+                                   "error per axis (glued against the face's edges), both "
+                                   "models", "chosen", minimum=0.0)
+    mount_rotation_std_deg: float = _f(1.0, "deg", "std of the platform tag's mounting "
+                                       "rotation error per axis, both models", "chosen",
+                                       minimum=0.0)
+    reference_position_std: float = _f(0.005, "m", "`rendered`: std of the reference tag's "
+                                       "offline position in F_w per axis (laid by hand, "
+                                       "measured with a tape); the statistical model draws "
+                                       "the camera pose's error instead", "chosen",
+                                       minimum=0.0)
+    reference_rotation_std_deg: float = _f(1.0, "deg", "`rendered`: std of the reference "
+                                           "tag's offline rotation in F_w per axis", "chosen",
+                                           minimum=0.0)
+    blur: float = _f(0.7, "px", "`rendered`: lens blur of the frames, Gaussian σ (a 6 mm lens "
+                     "slightly out of focus over the 1.2–1.8 m the tags span)", "chosen",
+                     minimum=0.0)
 
 
 @dataclass
