@@ -190,7 +190,10 @@ def test_both_models_agree_per_axis_on_the_default_scene() -> None:
         for seed in range(40):
             cam = build_camera(s, world.camera.spec, world.surface,
                                np.random.default_rng(1000 + seed))
-            est = cam.observe({**world.tag_poses, "mp": platform @ mount})["mp"] @ se3_inv(mount)
+            seen = [cam.observe({**world.tag_poses, "mp": platform @ mount}) for _ in range(2)]
+            seen = [o for o in seen if "mp" in o]  # a tag 1.56 m away, 46° off: rarely missed
+            assert seen, (model, seed)
+            est = seen[-1]["mp"] @ se3_inv(mount)
             errs.append(r_wc.T @ (est[:3, 3] - platform[:3, 3]))
             rots.append(np.degrees(np.linalg.norm(so3_log(platform[:3, :3].T @ est[:3, :3]))))
         assert max(rots) < 15.0, (model, max(rots))

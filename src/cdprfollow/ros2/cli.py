@@ -138,11 +138,12 @@ def run_lifecycle(target: str, transitions: list[str], timeout: float,
     """Take ``target`` through ``transitions``; 0 if all succeeded."""
     import rclpy
 
-    from cdprfollow.ros2.lifecycle_client import change_state
+    from cdprfollow.ros2.lifecycle_client import change_state, get_state
 
     _init(ros_args)
     node = rclpy.create_node("cdpr_follow_lifecycle_client")
     try:
+        print(f"{target}: {get_state(node, target, timeout)}")
         for tr in transitions:
             ok = change_state(node, target, tr, timeout)
             print(f"{target}: {tr} {'done' if ok else 'refused'}")

@@ -10,10 +10,13 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import itertools
 import os
 import tempfile
 from pathlib import Path
 from typing import Iterator
+
+_CALLS = itertools.count()
 
 DOMAIN_RANGE = range(1, 102)
 """Ids tried: 1–101, the range whose DDS ports stay below the ephemeral ports on Linux
@@ -25,8 +28,10 @@ def reserve_domain(start: int | None = None) -> Iterator[int]:
     """Hold a free ROS domain id for the duration of the ``with`` block.
 
     Args:
-        start: first id tried (default: one derived from the process id, so concurrent
-            processes seldom try the same ids first).
+        start: first id tried (default: one derived from the process id and moved on at
+            each call, so concurrent processes seldom try the same ids first and successive
+            reservations of a process do not reuse a domain where the discovery data of
+            processes just stopped may linger).
 
     Yields:
         The domain id.
@@ -35,7 +40,7 @@ def reserve_domain(start: int | None = None) -> Iterator[int]:
         RuntimeError: every id of :data:`DOMAIN_RANGE` is held.
     """
     ids = list(DOMAIN_RANGE)
-    first = (os.getpid() if start is None else start) % len(ids)
+    first = (os.getpid() + 17 * next(_CALLS) if start is None else start) % len(ids)
     folder = Path(tempfile.gettempdir())
     for domain in ids[first:] + ids[:first]:
         handle = open(folder / f"cdpr-follow-ros-domain-{domain}.lock", "a")  # noqa: SIM115

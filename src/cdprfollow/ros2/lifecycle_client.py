@@ -43,35 +43,78 @@ def _call(node: Any, client: Any, request: Any, timeout: float) -> Any:
     return future.result()
 
 
-def get_state(node: Any, target: str, timeout: float = 10.0) -> str:
+def get_state(node: Any, target: str, timeout: float = 10.0, retry: float = 2.0) -> str:
     """The primary state label (``unconfigured``, ``inactive``, ``active``, ...) of
-    ``target`` (a node name, e.g. ``/cdpr_follow_controller``)."""
+    ``target`` (a node name, e.g. ``/cdpr_follow_controller``).
+
+    The query is repeated every ``retry`` seconds until ``timeout``: a request sent while
+    discovery is still matching the service (or matched a node that just stopped) may get
+    no answer. Asking the state first makes the transitions that follow reliable.
+    """
+    import time
+
     client = node.create_client(GetState, f"{target}/get_state")
+    end = time.monotonic() + timeout
     try:
-        return _call(node, client, GetState.Request(), timeout).current_state.label
+        while True:
+            left = end - time.monotonic()
+            try:
+                return _call(node, client, GetState.Request(),
+                             max(0.1, min(retry, left))).current_state.label
+            except TimeoutError:
+                if time.monotonic() >= end:
+                    raise TimeoutError(f"{target}/get_state: no answer within {timeout:g} s")\
+                        from None
     finally:
         node.destroy_client(client)
 
 
-def change_state(node: Any, target: str, transition: str, timeout: float = 10.0) -> bool:
+_GOALS = {"configure": "inactive", "activate": "active", "deactivate": "inactive",
+          "cleanup": "unconfigured", "shutdown": "finalized"}
+
+
+def change_state(node: Any, target: str, transition: str, timeout: float = 10.0,
+                 retry: float = 2.0) -> bool:
     """Ask ``target`` to take ``transition``; True when it succeeded.
+
+    A request that gets no answer within ``retry`` seconds is checked against the node's
+    state (it may have been carried out and only its answer lost) and sent again if the
+    node has not moved, until ``timeout``.
 
     Args:
         node: a node of ours to call the service from.
         target: the managed node's fully qualified name.
         transition: a key of :data:`TRANSITIONS`.
         timeout: seconds to wait for the service and its answer.
+        retry: seconds before a request without an answer is checked and sent again.
     """
+    import time
+
     if transition not in TRANSITIONS:
         raise ValueError(f"transition: expected one of {', '.join(TRANSITIONS)}, "
                          f"got {transition!r}")
-    tid = TRANSITIONS[transition]
-    if transition == "shutdown":
-        tid = _SHUTDOWN_FROM.get(get_state(node, target, timeout), tid)
+    end = time.monotonic() + timeout
+    state = get_state(node, target, timeout)
+    if state == _GOALS[transition]:
+        return True
+    tid = _SHUTDOWN_FROM.get(state, TRANSITIONS[transition]) if transition == "shutdown" \
+        else TRANSITIONS[transition]
     client = node.create_client(ChangeState, f"{target}/change_state")
     try:
-        request = ChangeState.Request()
-        request.transition.id = tid
-        return bool(_call(node, client, request, timeout).success)
+        while True:
+            request = ChangeState.Request()
+            request.transition.id = tid
+            try:
+                left = end - time.monotonic()
+                return bool(_call(node, client, request, max(0.1, min(retry, left))).success)
+            except TimeoutError:
+                if time.monotonic() >= end:
+                    raise TimeoutError(f"{target}/change_state: no answer within "
+                                       f"{timeout:g} s") from None
+                now = get_state(node, target, max(0.1, end - time.monotonic()))
+                if now == _GOALS[transition]:
+                    return True
+                if now != state:  # it moved elsewhere (e.g. a failed configure)
+                    return False
     finally:
         node.destroy_client(client)

@@ -16,9 +16,10 @@ this camera produces them the way the paper's pipeline does:
 3. **Estimate each tag's pose** from its four corners with ``solvePnPGeneric`` and
    ``SOLVEPNP_IPPE_SQUARE``, using the *estimated* intrinsics and distortion (a calibration
    error drawn per run) and the *nominal* printed size (each print is off by a drawn factor).
-   IPPE returns the two solutions of the planar ambiguity; the one with the lower reprojection
-   error is kept, and when the two are within ``ambiguity_ratio`` of each other the one closer
-   to the previous estimate of that tag.
+   IPPE returns the two solutions of the planar ambiguity. On ≈ 25 px tags the reprojection
+   error does not tell them apart (the wrong one's is often the lower), so the first sight of
+   a tag keeps the one whose normal is closer to the tag's expected normal, and later frames
+   the one closer to the previous estimate of that tag (see ``RenderSpec.ambiguity_ratio``).
 4. **Express it in F_w** through the reference tag: its pose in F_w was measured offline (with
    a drawn error); the camera's pose is ʷT̂_c = ʷT̂_ref · (ᶜT̂_ref)⁻¹, estimated from the first
    frame in which the reference tag is detected, then held (the camera does not move).
