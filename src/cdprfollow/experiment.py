@@ -455,8 +455,11 @@ def report_notes(s: Scenario, metrics: dict[str, Any] | None = None) -> list[str
         f"Plant: {s.plant.model}; the true robot differs from the controller's model "
         f"(exit points σ {s.robot.errors.exit_point_std * 1e3:g} mm, anchors σ "
         f"{s.robot.errors.anchor_std * 1e3:g} mm, EA σ {s.robot.errors.stiffness_rel_std:.0%}).",
-        "Camera: statistical model with per-run biases that do not cancel between the "
-        "platform tag and the target tag (DESIGN.md §5).",
+        ("Camera: rendered 640 × 480 frames of the tags, OpenCV's AprilTag detector, IPPE poses "
+         "with the drawn calibration errors, and the reference-tag chain into F_w "
+         "(cdprfollow.sensors.rendered)." if s.camera.model == "rendered" else
+         "Camera: statistical model with per-run biases that do not cancel between the "
+         "platform tag and the target tag (DESIGN.md §5)."),
         "Distance errors are against ground truth (true beams on the true surface); the "
         "floors are what the drawn calibration offsets alone impose.",
     ] + safety_notes(s, m)
