@@ -41,9 +41,9 @@ def send_to_winches(cable_velocity: np.ndarray, dt: float) -> None:
 
 
 dt = 1.0 / 30.0
-for k in range(int(6.0 / dt)):
+for k in range(int(5.0 / dt)):   # 5 s: settled, on the path, before the crease
     out = controller.update(Measurements(time=k * dt, distances=read_sensors(),
                                          tags=read_camera()))
     send_to_winches(out.cable_velocity, dt)
-print(f"after 6 s: phase {out.phase}, max |e1| = {np.max(np.abs(out.e1)) * 1e3:.2f} mm, "
+print(f"after 5 s: phase {out.phase}, max |e1| = {np.max(np.abs(out.e1)) * 1e3:.2f} mm, "
       f"|l̇| ≤ {np.max(np.abs(out.cable_velocity)) * 1e3:.1f} mm/s")

@@ -13,12 +13,11 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 def test_controller_in_your_loop_example_settles(capsys) -> None:
     runpy.run_path(str(EXAMPLES / "controller_in_your_loop.py"), run_name="__main__")
     out = capsys.readouterr().out
-    assert "after 6 s: phase" in out
+    assert "after 5 s: phase path" in out
     e1 = float(out.split("max |e1| = ")[1].split(" mm")[0])
-    # 6 s ≈ 7 time constants of the 55 mm initial error, plus the path lag — and, with the
-    # camera's drawn calibration of seed 0, the leading sensor reaching the crease at ≈ 6 s
-    # (a transient of ≈ 8 mm, Fig. 6's): well under the 55 mm it started from
-    assert e1 < 15.0
+    # 5 s ≈ 6 time constants of the 55 mm initial error (0.1 mm left), plus the lag of the
+    # path's start and the camera's bias leaking into the distance task (1–5 mm, docs)
+    assert e1 < 5.0
 
 
 def test_readme_snippet() -> None:
