@@ -236,27 +236,63 @@ def vertex_tension_margin(a: np.ndarray, g: np.ndarray, tension_min: float, tens
         (rank Aᵀ < 6), the enumeration too large or no vertex found — the caller then solves
         the LP.
     """
-    m, n = a.shape
-    u, sv, vt = np.linalg.svd(a.T)
-    if sv[-1] <= 1e-9 * sv[0]:
+    res = vertex_tension_margins(a[None], g[None], tension_min, tension_max, max_vertices)
+    if res is None or not math.isfinite(res[0][0]):
         return None
+    return float(res[0][0]), res[1][0]
+
+
+def vertex_tension_margins(a: np.ndarray, g: np.ndarray, tension_min: float,
+                           tension_max: float, max_vertices: int = 5000
+                           ) -> tuple[np.ndarray, np.ndarray] | None:
+    """:func:`vertex_tension_margin` for a batch of poses at once.
+
+    Args:
+        a: forward Jacobians, shape (B, m, 6).
+        g: wrenches to balance, shape (B, 6).
+        tension_min: lowest admissible tension (N).
+        tension_max: highest admissible tension (N).
+        max_vertices: above this many candidate vertices per pose, give up (None).
+
+    Returns:
+        (margins (B,) in N, tensions (B, m) in N), NaN where a pose is singular or has no
+        vertex (solve the LP there); None when the enumeration is too large for any pose.
+    """
+    b, m, n = a.shape
     k = m - n
     if k == 0 or math.comb(2 * m, k + 1) > max_vertices:
         return None
-    t_p = vt[:n].T @ ((u.T @ g) / sv)
-    basis = vt[n:].T
-    ones = np.ones((m, 1))
-    gmat = np.vstack([np.hstack([-basis, ones]), np.hstack([basis, ones])])
-    h = np.concatenate([t_p - tension_min, tension_max - t_p])
+    u, sv, vt = np.linalg.svd(np.swapaxes(a, 1, 2))        # Aᵀ = U Σ Vᵀ, batched
+    singular = sv[:, -1] <= 1e-9 * sv[:, 0]
+    sv = np.where(singular[:, None], 1.0, sv)
+    coeff = np.einsum("bji,bj->bi", u, g) / sv
+    t_p = np.einsum("bij,bi->bj", vt[:, :n], coeff)         # least-norm balancing tensions
+    basis = np.swapaxes(vt[:, n:], 1, 2)                    # (B, m, k), orthonormal ker Aᵀ
+    ones = np.ones((b, m, 1))
+    gmat = np.concatenate([np.concatenate([-basis, ones], 2),
+                           np.concatenate([basis, ones], 2)], 1)
+    h = np.concatenate([t_p - tension_min, tension_max - t_p], 1)
     sets = _vertex_sets(2 * m, k + 1)
-    gs, hs = gmat[sets], h[sets]
-    ok = np.abs(np.linalg.det(gs)) > 1e-12
-    x = np.linalg.solve(gs[ok], hs[ok][..., None])[..., 0]
-    feasible = np.flatnonzero((x @ gmat.T <= h + 1e-9).all(axis=1))
-    if feasible.size == 0:
-        return None
-    best = x[feasible[int(np.argmax(x[feasible, -1]))]]
-    return float(best[-1]), t_p + basis @ best[:-1]
+    gs, hs = gmat[:, sets], h[:, sets]                      # (B, C, k+1, k+1), (B, C, k+1)
+    if k + 1 == 3:  # eight cables: Cramer's rule, vectorised (LAPACK per 3×3 is slower)
+        c0 = np.cross(gs[..., 1, :], gs[..., 2, :])
+        c1 = np.cross(gs[..., 2, :], gs[..., 0, :])
+        c2 = np.cross(gs[..., 0, :], gs[..., 1, :])
+        det = np.einsum("...i,...i->...", gs[..., 0, :], c0)
+        ok = np.abs(det) > 1e-12
+        inv_det = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+        x = (c0 * hs[..., 0:1] + c1 * hs[..., 1:2] + c2 * hs[..., 2:3]) * inv_det[..., None]
+    else:
+        ok = np.abs(np.linalg.det(gs)) > 1e-12
+        gs = np.where(ok[..., None, None], gs, np.eye(k + 1))   # keep the batch solvable
+        x = np.linalg.solve(gs, hs[..., None])[..., 0]
+    feasible = ok & (np.einsum("bcj,bij->bci", x, gmat) <= h[:, None, :] + 1e-9).all(-1)
+    score = np.where(feasible, x[..., -1], -np.inf)
+    best = np.argmax(score, axis=1)
+    x_best = x[np.arange(b), best]
+    margins = np.where(feasible.any(axis=1) & ~singular, x_best[:, -1], np.nan)
+    tensions = t_p + np.einsum("bik,bk->bi", basis, x_best[:, :-1])
+    return margins, tensions
 
 
 @dataclass(frozen=True, eq=False)

@@ -224,7 +224,7 @@ class DistanceMonitor:
         inconsistent = np.zeros(self.n, dtype=bool)
         if fresh.sum() >= 3:
             inconsistent = self._consistency(values, fresh)
-        for i in np.flatnonzero(inconsistent & ~self._inconsistent):
+        for i in np.flatnonzero(inconsistent & ~self._inconsistent) if inconsistent.any() else ():
             events.append(FaultEvent(now, f"sensor {i + 1}", "inconsistent",
                                      f"sensor {i + 1}: {values[i]:.4f} m disagrees with the "
                                      f"others (their plane tilts more than "
@@ -232,6 +232,8 @@ class DistanceMonitor:
                                      f"excluded"))
         self._inconsistent = inconsistent
         usable = fresh & ~inconsistent
+        if np.array_equal(usable, self._usable):  # the common case: nothing changed
+            return values, usable, events
         for i in np.flatnonzero(self._usable & ~usable):
             if inconsistent[i]:
                 continue  # already said
@@ -244,7 +246,7 @@ class DistanceMonitor:
                                      f"sensor {i + 1}: back in use"))
         self._ever_usable |= usable
         self._usable = usable
-        return values, usable.copy(), events
+        return values, usable, events
 
     def _relative_outliers(self, new: list[int], readings: np.ndarray) -> set[int]:
         """Sensors whose change since their last accepted reading departs from the others'.

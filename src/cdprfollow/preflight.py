@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cdprfollow import spatial
-from cdprfollow.cdpr import Cdpr
+from cdprfollow.cdpr import Cdpr, vertex_tension_margins
 from cdprfollow.errors import InfeasibleError, ModelError
 
 
@@ -74,24 +74,34 @@ def check_line(robot: Cdpr, start: np.ndarray, goal: np.ndarray, rotation: np.nd
     if position_margin > 0.0:
         offsets += [sign * position_margin * axis for axis in np.eye(3) for sign in (1.0, -1.0)]
     points = line_waypoints(start, goal, spacing)
+    poses = [spatial.make_pose(rotation, p + d) for p in points for d in offsets]
+    # every pose at once by vertex enumeration; the LP only where it cannot decide or fails
+    fast = vertex_tension_margins(np.array([robot.jacobian(T) for T in poses]),
+                                  np.array([robot.gravity_wrench(T) for T in poses]),
+                                  robot.tension_min, robot.tension_max)
+    margins = fast[0] if fast is not None else np.full(len(poses), np.nan)
     worst = math.inf
     checked = 0
-    for k, p in enumerate(points):
-        for d in offsets:
-            pose = spatial.make_pose(rotation, p + d)
-            checked += 1
-            res = robot.tension_feasibility(pose, margin=tension_margin)
-            worst = min(worst, res.margin)
-            if not res.feasible:
-                cables = _binding_cables(robot, res.tensions, res.margin)
-                where = "" if not d.any() else (f" displaced by ({d[0] * 1e3:+.0f}, "
-                                                 f"{d[1] * 1e3:+.0f}, {d[2] * 1e3:+.0f}) mm")
-                margin = ("no balancing tensions (singular pose)" if not math.isfinite(res.margin)
-                          else f"best margin {res.margin:.2f} N < {tension_margin:g} N")
-                return PreflightResult(
-                    False, worst, checked,
-                    f"waypoint {k + 1} of {len(points)} at ({p[0]:.3f}, {p[1]:.3f}, "
-                    f"{p[2]:.3f}) m{where}: {margin}; binding cables {cables}")
+    for index, pose in enumerate(poses):
+        k, d = divmod(index, len(offsets))
+        d = offsets[d]
+        checked += 1
+        if math.isfinite(margins[index]) and margins[index] >= tension_margin - 1e-9:
+            worst = min(worst, float(margins[index]))
+            continue
+        res = robot.tension_feasibility(pose, margin=tension_margin)
+        worst = min(worst, res.margin)
+        if not res.feasible:
+            p = points[k]
+            cables = _binding_cables(robot, res.tensions, res.margin)
+            where = "" if not d.any() else (f" displaced by ({d[0] * 1e3:+.0f}, "
+                                             f"{d[1] * 1e3:+.0f}, {d[2] * 1e3:+.0f}) mm")
+            margin = ("no balancing tensions (singular pose)" if not math.isfinite(res.margin)
+                      else f"best margin {res.margin:.2f} N < {tension_margin:g} N")
+            return PreflightResult(
+                False, worst, checked,
+                f"waypoint {k + 1} of {len(points)} at ({p[0]:.3f}, {p[1]:.3f}, "
+                f"{p[2]:.3f}) m{where}: {margin}; binding cables {cables}")
     return PreflightResult(True, worst, checked,
                            f"{len(points)} waypoints × {len(offsets)} poses feasible, worst "
                            f"margin {worst:.2f} N (required {tension_margin:g} N, position "
