@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Literal, Mapping
+from typing import Callable, Literal, Mapping
 
 import numpy as np
 from scipy.linalg.lapack import dgelss as _dgelss
@@ -275,12 +275,16 @@ class SurfaceFollowingController:
         self.events.append(event)
 
     def _condition(self, t: float, key: str, active: bool, source: str, kind: str,
-                   message: str, cleared_kind: str | None = None,
+                   message: str | Callable[[], str], cleared_kind: str | None = None,
                    cleared_message: str = "") -> None:
-        """Edge-triggered event: one when ``key`` becomes active, one when it clears."""
+        """Edge-triggered event: one when ``key`` becomes active, one when it clears.
+
+        ``message`` may be a callable, formatted only when the event fires (this runs at
+        every tick).
+        """
         if active and key not in self._conditions:
             self._conditions.add(key)
-            self._event(t, source, kind, message)
+            self._event(t, source, kind, message() if callable(message) else message)
         elif not active and key in self._conditions:
             self._conditions.discard(key)
             if cleared_kind is not None:
@@ -325,8 +329,8 @@ class SurfaceFollowingController:
             held = self._tags.setdefault(name, HeldInput())
             late = t - stamp > max_age
             self._condition(t, f"late {name}", late, f"camera {name}", "late",
-                            f"camera {name}: a frame {t - stamp:.2f} s old arrived (more than "
-                            f"{max_age:g} s); ignored")
+                            lambda: f"camera {name}: a frame {t - stamp:.2f} s old arrived "
+                                    f"(more than {max_age:g} s); ignored")
             if not late:
                 held.offer(pose, stamp)
         return values, usable
@@ -373,9 +377,10 @@ class SurfaceFollowingController:
             worst = float(np.nanmax(np.abs(e1)))
             consistent = worst <= cfg.start_tolerance and offset <= cfg.start_tolerance
             self._condition(t, "start", not consistent, "path", "start_delayed",
-                            f"path: start delayed, the platform is not settled (distance error "
-                            f"{1e3 * worst:.1f} mm, {1e3 * offset:.1f} mm from the hold pose; "
-                            f"tolerance {1e3 * cfg.start_tolerance:.0f} mm)")
+                            lambda: f"path: start delayed, the platform is not settled "
+                                    f"(distance error {1e3 * worst:.1f} mm, {1e3 * offset:.1f} mm "
+                                    f"from the hold pose; tolerance "
+                                    f"{1e3 * cfg.start_tolerance:.0f} mm)")
             if not consistent:
                 if t - cfg.path_start_time > cfg.start_timeout:
                     self._refuse(t, f"path: the start is not consistent with the measurements "
@@ -471,8 +476,9 @@ class SurfaceFollowingController:
         camera_age = mp.age(t)
         stale = camera_age > cfg.monitor.max_camera_age
         self._condition(t, "camera", stale, "camera mp", "stale",
-                        f"camera: platform tag not seen for {camera_age:.2f} s (more than "
-                        f"{cfg.monitor.max_camera_age:g} s); path stopped, command braked",
+                        lambda: f"camera: platform tag not seen for {camera_age:.2f} s (more "
+                                f"than {cfg.monitor.max_camera_age:g} s); path stopped, command "
+                                f"braked",
                         "fresh", "camera: platform tag seen again")
         pose = self.platform_pose_from_tag(mp.value)
         self._last_pose = pose
@@ -483,8 +489,9 @@ class SurfaceFollowingController:
         n_usable = int(usable.sum())
         too_few = started and n_usable < 2
         self._condition(t, "sensors", too_few, "law", "stopped",
-                        f"law: {n_usable} distance sensor(s) usable, at least 2 needed; "
-                        f"command braked to zero", "resumed", "law: distance sensors back")
+                        lambda: f"law: {n_usable} distance sensor(s) usable, at least 2 "
+                                f"needed; command braked to zero", "resumed",
+                        "law: distance sensors back")
         if too_few:
             self._interrupt(t)
             return self._finish(np.zeros(m), "fault", nan_e1, nan_e2, None, pose,
@@ -499,17 +506,18 @@ class SurfaceFollowingController:
                 slack, over = bool((tv < cfg.slack_tension).any()), \
                     bool((tv > self.robot.tension_max).any())
                 self._condition(t, "slack", slack, "tension", "slack",
-                                f"tension: cable(s) {_cables(tv < cfg.slack_tension)} below "
-                                f"{cfg.slack_tension:g} N (slack); path paused",
+                                lambda: f"tension: cable(s) {_cables(tv < cfg.slack_tension)} "
+                                        f"below {cfg.slack_tension:g} N (slack); path paused",
                                 "tension_ok", "tension: no cable slack")
                 self._condition(t, "over", over, "tension", "over_tension",
-                                f"tension: cable(s) {_cables(tv > self.robot.tension_max)} "
-                                f"above {self.robot.tension_max:g} N; path paused",
+                                lambda: f"tension: cable(s) "
+                                        f"{_cables(tv > self.robot.tension_max)} above "
+                                        f"{self.robot.tension_max:g} N; path paused",
                                 "tension_ok", "tension: tensions below the limit")
         degraded = started and (n_usable < n or slack or over)
         self._condition(t, "degraded", degraded and n_usable < n, "law", "degraded",
-                        f"law: {n_usable} of {n} distance sensors usable; path paused, distance "
-                        f"kept on them, orientation held", "restored",
+                        lambda: f"law: {n_usable} of {n} distance sensors usable; path paused, "
+                                f"distance kept on them, orientation held", "restored",
                         "law: every distance sensor in use")
         if self._refused is not None:
             return self._finish(np.zeros(m), "fault", e1_all, nan_e2, None, pose,
@@ -538,8 +546,8 @@ class SurfaceFollowingController:
                                    f"(LAPACK info={info})")
         rank = int(np.sum(sv > cfg.rtol * sv[0]))
         self._condition(t, "singular", rank < a.shape[1], "law", "singular",
-                        f"law: the forward Jacobian has rank {rank} < {a.shape[1]} "
-                        f"(σ_min/σ_max = {sv[-1] / sv[0]:.1e}); truncated", "restored",
+                        lambda: f"law: the forward Jacobian has rank {rank} < {a.shape[1]} "
+                                f"(σ_min/σ_max = {sv[-1] / sv[0]:.1e}); truncated", "restored",
                         "law: the forward Jacobian has full rank again")
         a_pinv = (vt[:rank].T / sv[:rank]) @ uu[:, :rank].T
         law = cfg.law

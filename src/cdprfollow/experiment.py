@@ -26,7 +26,7 @@ from cdprfollow import figures, robots, spatial
 from cdprfollow.cdpr import Cdpr
 from cdprfollow.controller import ControllerConfig, SurfaceFollowingController
 from cdprfollow.errors import RunInterrupted, ScenarioError
-from cdprfollow.faults import FaultInjector, FaultSpec
+from cdprfollow.faults import SENSOR_FAULTS, FaultInjector, FaultSpec
 from cdprfollow.files import events_csv, write_text_atomic
 from cdprfollow.log import RunLog
 from cdprfollow.metrics import MetricSettings, compute_metrics
@@ -472,9 +472,11 @@ def safety_notes(s: Scenario, m: dict[str, Any]) -> list[str]:
         verdict = "accepted" if m.get("preflight_feasible") else "REFUSED"
         notes.append(f"Pre-flight {verdict}: {m['preflight']}.")
     if s.faults:
-        injected = "; ".join(
-            f"{f.kind} ({'sensor ' + str(f.sensor) if f.kind in ('no_echo', 'stuck', 'spike') else 'tag ' + f.tag}) "
-            f"from {f.start:g} s for {f.duration:g} s" for f in s.faults)
+        def what(f: Any) -> str:
+            return f"sensor {f.sensor}" if f.kind in SENSOR_FAULTS else f"tag {f.tag}"
+
+        injected = "; ".join(f"{f.kind} ({what(f)}) from {f.start:g} s for {f.duration:g} s"
+                             for f in s.faults)
         notes.append(f"Injected faults: {injected}.")
     n = m.get("fault_events", 0)
     if n:

@@ -5,8 +5,9 @@ so the flown line can be off by the camera's error. Before the platform moves, e
 of the straight line is checked, together with the poses displaced by ± ``position_margin``
 along each axis of F_w, for a balancing tension distribution within
 ``[tension_min + tension_margin, tension_max − tension_margin]`` (the linear program of
-:meth:`cdprfollow.cdpr.Cdpr.tension_feasibility`, solved by vertex enumeration in about 1 ms). The run-time tension monitor of the
-controller covers what this cannot see (the true surface, the true robot).
+:meth:`cdprfollow.cdpr.Cdpr.tension_feasibility`, here solved for every pose at once by
+vertex enumeration, :func:`cdprfollow.cdpr.vertex_tension_margins`). The run-time tension
+monitor of the controller covers what this cannot see (the true surface, the true robot).
 """
 
 from __future__ import annotations
