@@ -21,6 +21,11 @@ _EXPORTS: dict[str, str] = {
     "ControllerConfig": "controller",
     "Measurements": "controller",
     "ControlOutput": "controller",
+    # faults and safe behaviour
+    "FaultEvent": "monitoring",
+    "MonitorConfig": "monitoring",
+    "check_line": "preflight",
+    "FaultSpec": "faults",
     # the control law on your own matrices
     "gpm_velocity": "control",
     "classic_gpm_velocity": "control",
@@ -61,6 +66,7 @@ _EXPORTS: dict[str, str] = {
     "ModelError": "errors",
     "ConvergenceError": "errors",
     "InfeasibleError": "errors",
+    "RunInterrupted": "errors",
 }
 
 __all__ = ["__version__", *_EXPORTS]
@@ -87,11 +93,14 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the same names, imported eagerl
     from cdprfollow.controller import (ControllerConfig, ControlOutput, Measurements,
                                        SurfaceFollowingController)
     from cdprfollow.errors import (CdprFollowError, ConvergenceError, InfeasibleError,
-                                   ModelError, ScenarioError)
+                                   ModelError, RunInterrupted, ScenarioError)
     from cdprfollow.experiment import RunResult, build_experiment, run_experiment
+    from cdprfollow.faults import FaultSpec
     from cdprfollow.foxglove_log import write_run_mcap
     from cdprfollow.live import LiveView
     from cdprfollow.log import RunLog, read_csv_log
+    from cdprfollow.monitoring import FaultEvent, MonitorConfig
+    from cdprfollow.preflight import check_line
     from cdprfollow.replay import ReplayResult, run_replay
     from cdprfollow.robots import acrobot
     from cdprfollow.scenario import Scenario, load_scenario, scenario_from_dict

@@ -12,7 +12,6 @@ changing, say, the camera model does not change the drawn robot errors.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import time
 from dataclasses import dataclass
@@ -27,7 +26,7 @@ from cdprfollow.cdpr import Cdpr
 from cdprfollow.controller import ControllerConfig, SurfaceFollowingController
 from cdprfollow.errors import RunInterrupted, ScenarioError
 from cdprfollow.faults import SENSOR_FAULTS, FaultInjector, FaultSpec
-from cdprfollow.files import events_csv, write_text_atomic
+from cdprfollow.files import events_csv, write_json_atomic, write_text_atomic
 from cdprfollow.log import RunLog
 from cdprfollow.metrics import MetricSettings, compute_metrics
 from cdprfollow.monitoring import MonitorConfig
@@ -309,21 +308,12 @@ def run_experiment(s: Scenario, out_dir: Path | None = None, *, force: bool = Fa
         finally:
             log.close()
     wall = time.perf_counter() - start - (live.idle_s if live is not None else 0.0)
-    metrics = compute_metrics(log, w.sensors, w.surface, exp.metric_settings)
-    metrics.update(safety_metrics(exp.controller, counts))
-    band_low = s.robot.tension_min + s.robot.tension_margin
-    metrics.update({
-        "scenario": s.name, "seed": s.simulation.seed, "simulated_time_s": s.simulation.duration,
+    metrics = run_metrics(exp, log, s.simulation.duration, {
         "wall_time_s": wall, "real_time_factor": s.simulation.duration / wall,
         "real_time_factor_target": REAL_TIME_TARGETS[s.plant.model],
-        "lambda1": s.lambda1, "designed_settling_time_s": s.task.settling_time,
-        "tension_band_n": [band_low, s.robot.tension_max],
-        "calibration_offsets_mm": [float(v) * 1e3 for v in w.sensors.calibration_offsets],
-    })
-    metrics.update(dynamics_metrics(log, w.plant, s.trajectory.start_time))
-    metrics["checks"] = {c.name: c.passed for c in outcome_checks(metrics, s.task.settling_time)}
+        **safety_metrics(exp.controller, counts)})
     if out_dir is not None:
-        write_text_atomic(out_dir / "scenario.json", json.dumps(s.to_dict(), indent=2) + "\n")
+        write_json_atomic(out_dir / "scenario.json", s.to_dict())
         write_text_atomic(out_dir / "events.csv", events_csv(exp.controller.events))
         from cdprfollow.foxglove_log import run_mcap
 
@@ -333,9 +323,32 @@ def run_experiment(s: Scenario, out_dir: Path | None = None, *, force: bool = Fa
             write_report(out_dir, s.name, metrics, s.task.settling_time,
                          notes=report_notes(s, metrics) + [mcap_line])
         # last: a metrics.json marks a complete run (prepare_out_dir looks for it)
-        write_text_atomic(out_dir / "metrics.json", json.dumps(_jsonable(metrics), indent=2)
-                          + "\n")
+        write_json_atomic(out_dir / "metrics.json", metrics)
     return RunResult(exp, log, metrics, out_dir)
+
+
+def run_metrics(exp: Experiment, log: RunLog, simulated_time: float,
+                extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Every metric of a finished run and its outcome checks (``metrics.json``).
+
+    Args:
+        exp: the experiment that ran.
+        log: its log.
+        simulated_time: how long it ran (s).
+        extra: more metrics to include before the checks are evaluated (wall time, …).
+    """
+    s, w = exp.scenario, exp.world
+    metrics = compute_metrics(log, w.sensors, w.surface, exp.metric_settings)
+    metrics.update({
+        "scenario": s.name, "seed": s.simulation.seed, "simulated_time_s": simulated_time,
+        "lambda1": s.lambda1, "designed_settling_time_s": s.task.settling_time,
+        "tension_band_n": [s.robot.tension_min + s.robot.tension_margin, s.robot.tension_max],
+        "calibration_offsets_mm": [float(v) * 1e3 for v in w.sensors.calibration_offsets],
+    })
+    metrics.update(extra or {})
+    metrics.update(dynamics_metrics(log, w.plant, s.trajectory.start_time))
+    metrics["checks"] = {c.name: c.passed for c in outcome_checks(metrics, s.task.settling_time)}
+    return metrics
 
 
 class _CommandCounter:
@@ -384,19 +397,7 @@ def _write_interrupted(out_dir: Path, s: Scenario, log: RunLog,
                "simulated_time_s": float(t[-1]) if t.size else 0.0,
                "fault_events": len(controller.events)}
     write_text_atomic(out_dir / "events.csv", events_csv(controller.events))
-    write_text_atomic(out_dir / "metrics.json", json.dumps(_jsonable(metrics), indent=2) + "\n")
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, (np.floating, np.integer)):
-        return _jsonable(x.item())
-    return x
+    write_json_atomic(out_dir / "metrics.json", metrics)
 
 
 def dynamics_metrics(log: RunLog, plant: Plant, path_start_time: float) -> dict[str, Any]:

@@ -1,4 +1,4 @@
-"""Atomic writes of a run's final files, and the event log.
+"""Atomic writes of a run's final files (text, JSON), and the event log.
 
 A final file (metrics, report, figure) is written to a temporary file in the same directory
 and renamed over its destination, so a reader — or a run killed half-way — never sees half a
@@ -10,10 +10,15 @@ from __future__ import annotations
 import contextlib
 import csv
 import io
+import json
+import math
 import os
 import tempfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 from cdprfollow.monitoring import FaultEvent
 
@@ -47,6 +52,24 @@ def write_bytes_atomic(path: str | Path, data: bytes) -> None:
     """Write ``data`` to ``path`` atomically."""
     with atomic_path(path) as tmp:
         tmp.write_bytes(data)
+
+
+def jsonable(x: Any) -> Any:
+    """``x`` with numpy scalars as Python numbers and non-finite floats as None (JSON)."""
+    if isinstance(x, dict):
+        return {k: jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple, np.ndarray)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, (np.floating, np.integer, np.bool_)):
+        x = x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def write_json_atomic(path: str | Path, obj: Any) -> None:
+    """Write ``obj`` as indented JSON (NaN/inf as null) to ``path`` atomically."""
+    write_text_atomic(path, json.dumps(jsonable(obj), indent=2) + "\n")
 
 
 EVENT_COLUMNS = ("time_s", "source", "kind", "message")

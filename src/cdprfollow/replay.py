@@ -462,16 +462,6 @@ def _last_finite(v: np.ndarray) -> float:
     return float(v[ok][-1]) if ok.any() else float("nan")
 
 
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
-
-
 def write_outputs(result: ReplayResult, make_figures: bool = True) -> None:
     """Write ``commands.csv``, ``replay.json`` and (with figures) the figures and the report."""
     out = result.out_dir
@@ -483,7 +473,7 @@ def write_outputs(result: ReplayResult, make_figures: bool = True) -> None:
     rec = result.log.commands
     if rec is not None:
         header += [f"recorded_u_{i}" for i in range(1, m + 1)]
-    from cdprfollow.files import atomic_path, events_csv, write_text_atomic
+    from cdprfollow.files import atomic_path, events_csv, write_json_atomic, write_text_atomic
 
     with atomic_path(out / "commands.csv") as tmp, \
             open(tmp, "w", newline="", encoding="utf-8") as f:
@@ -495,8 +485,7 @@ def write_outputs(result: ReplayResult, make_figures: bool = True) -> None:
                    + [result.saturation[k]] + (list(rec[k]) if rec is not None else []))
             f.write(",".join(repr(float(v)) for v in row) + "\n")
     write_text_atomic(out / "events.csv", events_csv(result.events))
-    write_text_atomic(out / "replay.json", json.dumps(_jsonable(result.summary), indent=2)
-                      + "\n")
+    write_json_atomic(out / "replay.json", result.summary)
     if make_figures:
         plot_commands(result.t, result.commands, rec, out / "replay_commands.png")
         plot_errors(result.t, result.e1, result.log.e1, "e1", out / "replay_e1.png")

@@ -12,7 +12,6 @@ metrics and outcome checks as :func:`cdprfollow.experiment.run_experiment`.
 
 from __future__ import annotations
 
-import json
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,11 +20,9 @@ from typing import Any, Callable
 import numpy as np
 
 from cdprfollow.controller import ControlOutput, Measurements
-from cdprfollow.experiment import (_jsonable, build_experiment, dynamics_metrics,
-                                   tag_pose_on_surface)
+from cdprfollow.experiment import build_experiment, run_metrics, tag_pose_on_surface
+from cdprfollow.files import write_json_atomic
 from cdprfollow.log import PHASES, RunLog
-from cdprfollow.metrics import compute_metrics
-from cdprfollow.report import outcome_checks
 from cdprfollow.ros2.conversions import TagComposer, range_value
 from cdprfollow.simulation import world_tag_poses
 from cdprfollow.trajectory import Waypoint
@@ -242,24 +239,11 @@ class SimCore:
         With ``out_dir``, write ``metrics.json`` there (the log is written where
         ``log_path`` said).
         """
-        s = self.scenario
-        w = self.world
         self.log.close()
-        metrics = compute_metrics(self.log, w.sensors, w.surface, self.experiment.metric_settings)
-        metrics.update({
-            "scenario": s.name, "seed": s.simulation.seed, "simulated_time_s": self.t,
-            "lambda1": s.lambda1, "designed_settling_time_s": s.task.settling_time,
-            "tension_band_n": [s.robot.tension_min + s.robot.tension_margin,
-                               s.robot.tension_max],
-            "calibration_offsets_mm": [float(v) * 1e3 for v in w.sensors.calibration_offsets],
-            "transport": "ros2",
-        })
-        metrics.update(dynamics_metrics(self.log, w.plant, s.trajectory.start_time))
-        metrics["checks"] = {c.name: c.passed
-                             for c in outcome_checks(metrics, s.task.settling_time)}
+        metrics = run_metrics(self.experiment, self.log, self.t, {"transport": "ros2"})
         if out_dir is not None:
             path = Path(out_dir)
             path.mkdir(parents=True, exist_ok=True)
-            (path / "metrics.json").write_text(json.dumps(_jsonable(metrics), indent=2) + "\n")
+            write_json_atomic(path / "metrics.json", metrics)
         return metrics
 
