@@ -96,9 +96,8 @@ class ControllerConfig:
         preflight_spacing: largest distance between checked waypoints (m).
         tension_margin: required margin to the tension limits in the pre-flight check (N).
         slack_tension: a measured tension below this (N) is a slack cable; the path pauses.
-        start_tolerance: the path starts only when every distance error is within this (m)
-            and the platform is within it horizontally of the hold pose (the start is
-            consistent with the measurements).
+        start_tolerance: the path starts only when every distance error is within this (m):
+            the platform has settled at s* (the start is consistent with the measurements).
         start_timeout: how long (s) after ``path_start_time`` an inconsistent start is
             waited for before the path is refused.
     """
@@ -348,9 +347,10 @@ class SurfaceFollowingController:
         start tag is not in view); its orientation is the target's once the target has been
         seen, the start tag's before. The path starts at ``path_start_time`` or at the first
         sight of the target after it, from the platform's measured position, once the start
-        is consistent with the measurements (distance errors and horizontal offset to the hold
-        pose within ``start_tolerance``) and the pre-flight check accepts the line. A path
-        interrupted by a fault is planned again from where the platform is.
+        is consistent with the measurements (every distance error within ``start_tolerance``:
+        the platform has settled at s*; not checked for ``pbvs``, which ignores the distances)
+        and the pre-flight check accepts the line. A path interrupted by a fault is planned
+        again from where the platform is.
         """
         cfg = self.config
         if self._goal_pose is None and "target" in tags:
@@ -372,21 +372,18 @@ class SurfaceFollowingController:
                 or t < cfg.path_start_time):
             return
         position = platform_pose[:3, 3]
-        if not self._interrupted:
-            offset = float(np.linalg.norm(position[:2] - self._hold_pose[:2, 3]))
+        if not self._interrupted and cfg.law != "pbvs":  # pbvs does not regulate the distance
             worst = float(np.nanmax(np.abs(e1)))
-            consistent = worst <= cfg.start_tolerance and offset <= cfg.start_tolerance
+            consistent = worst <= cfg.start_tolerance
             self._condition(t, "start", not consistent, "path", "start_delayed",
-                            lambda: f"path: start delayed, the platform is not settled "
-                                    f"(distance error {1e3 * worst:.1f} mm, {1e3 * offset:.1f} mm "
-                                    f"from the hold pose; tolerance "
+                            lambda: f"path: start delayed, the platform is not settled at s* "
+                                    f"(distance error {1e3 * worst:.1f} mm; tolerance "
                                     f"{1e3 * cfg.start_tolerance:.0f} mm)")
             if not consistent:
                 if t - cfg.path_start_time > cfg.start_timeout:
                     self._refuse(t, f"path: the start is not consistent with the measurements "
                                     f"after {cfg.start_timeout:g} s (distance error "
-                                    f"{1e3 * worst:.1f} mm, {1e3 * offset:.1f} mm from the "
-                                    f"hold pose)")
+                                    f"{1e3 * worst:.1f} mm)")
                 return
         if cfg.preflight:
             self.preflight_result = check_line(

@@ -347,8 +347,8 @@ class SafetyConfig:
                                   "chosen", minimum=0.0, exclusive_minimum=True)
     slack_tension: float = _f(0.5, "N", "a measured tension below this is a slack cable: the "
                               "path pauses", "chosen", minimum=0.0)
-    start_tolerance: float = _f(0.02, "m", "the path starts once every distance error and the "
-                                "horizontal offset to the hold pose are within this", "chosen",
+    start_tolerance: float = _f(0.02, "m", "the path starts once every distance error is "
+                                "within this (settled at s*; not checked for `pbvs`)", "chosen",
                                 minimum=0.0, exclusive_minimum=True)
     start_timeout: float = _f(10.0, "s", "an inconsistent start is waited for this long after "
                               "trajectory.start_time, then the path is refused", "chosen",
