@@ -46,6 +46,18 @@ REAL_TIME_TARGETS = {"kinematic": 50.0, "elastic": 50.0, "mujoco": 20.0}
 """Real-time factor each plant must reach (the outcome check "speed"): the MuJoCo plant runs
 its physics at ≥ 1 kHz, i.e. 100 dynamic steps per 0.1 s control tick."""
 
+RENDERED_CAMERA_TARGET = 1.0
+"""Real-time factor a run with ``camera.model = "rendered"`` must reach: rendering and
+detecting every 30 fps frame must keep up with the camera (real time), not 50×."""
+
+
+def real_time_target(s: Scenario) -> float:
+    """The real-time factor the run's "speed" check asks of this scenario."""
+    if s.camera.model == "rendered":
+        return RENDERED_CAMERA_TARGET
+    return REAL_TIME_TARGETS[s.plant.model]
+
+
 _STREAMS = ("robot", "lengths", "sensors", "camera", "tension_noise")
 
 
@@ -310,7 +322,7 @@ def run_experiment(s: Scenario, out_dir: Path | None = None, *, force: bool = Fa
     wall = time.perf_counter() - start - (live.idle_s if live is not None else 0.0)
     metrics = run_metrics(exp, log, s.simulation.duration, {
         "wall_time_s": wall, "real_time_factor": s.simulation.duration / wall,
-        "real_time_factor_target": REAL_TIME_TARGETS[s.plant.model],
+        "real_time_factor_target": real_time_target(s),
         **safety_metrics(exp.controller, counts)})
     if out_dir is not None:
         write_json_atomic(out_dir / "scenario.json", s.to_dict())
