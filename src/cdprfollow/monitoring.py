@@ -161,20 +161,21 @@ class DistanceMonitor:
         self.positions = np.asarray(positions, dtype=float)
         self.config = config if config is not None else MonitorConfig()
         n = self.positions.shape[0]
+        # per-sensor state as Python lists: a handful of sensors, checked at every tick
         self._held = [HeldInput() for _ in range(n)]
-        self._last_stamp = np.full(n, -math.inf)
-        self._last_raw = np.full(n, np.nan)
-        self._repeat_since = np.full(n, math.inf)
-        self._candidate = np.full(n, np.nan)
-        self._candidate_stamp = np.full(n, -math.inf)
-        self._candidate_count = np.zeros(n, dtype=int)
+        self._last_stamp = [-math.inf] * n
+        self._last_raw = [math.nan] * n
+        self._repeat_since = [math.inf] * n
+        self._candidate = [math.nan] * n
+        self._candidate_stamp = [-math.inf] * n
+        self._candidate_count = [0] * n
         self._rejecting: list[str | None] = [None] * n
-        self._usable = np.zeros(n, dtype=bool)
-        self._ever_usable = np.zeros(n, dtype=bool)
-        self._inconsistent = np.zeros(n, dtype=bool)
+        self._usable = [False] * n
+        self._ever_usable = [False] * n
+        self._inconsistent = [False] * n
         xy = self.positions[:, :2]
         self._design = np.column_stack([np.ones(n), xy])
-        self._fits: dict[bytes, np.ndarray] = {}
+        self._fits: dict[tuple[int, ...], list[list[float]]] = {}
 
     @property
     def n(self) -> int:
@@ -203,13 +204,15 @@ class DistanceMonitor:
         """
         cfg = self.config
         events: list[FaultEvent] = []
-        new = [i for i in range(self.n)
-               if math.isfinite(float(stamps[i])) and float(stamps[i]) > self._last_stamp[i]]
-        outliers = self._relative_outliers(new, readings)
+        raw_values = np.asarray(readings, dtype=float).tolist()
+        stamp_values = np.asarray(stamps, dtype=float).tolist()
+        new = [i for i, st in enumerate(stamp_values)
+               if math.isfinite(st) and st > self._last_stamp[i]]
+        outliers = self._relative_outliers(new, raw_values)
         for i in new:
-            stamp = float(stamps[i])
+            stamp = stamp_values[i]
             self._last_stamp[i] = stamp
-            verdict = self._check(i, float(readings[i]), stamp, check_stuck, i in outliers)
+            verdict = self._check(i, raw_values[i], stamp, check_stuck, i in outliers)
             if verdict is None:
                 if self._rejecting[i] is not None:
                     events.append(FaultEvent(now, f"sensor {i + 1}", "recovered",
@@ -219,36 +222,34 @@ class DistanceMonitor:
             elif self._rejecting[i] != verdict[0]:
                 self._rejecting[i] = verdict[0]
                 events.append(FaultEvent(now, f"sensor {i + 1}", verdict[0], verdict[1]))
-        fresh = np.array([h.age(now) <= cfg.max_distance_age for h in self._held])
-        values = self.values()
-        inconsistent = np.zeros(self.n, dtype=bool)
-        if fresh.sum() >= 3:
-            inconsistent = self._consistency(values, fresh)
-        for i in np.flatnonzero(inconsistent & ~self._inconsistent) if inconsistent.any() else ():
+        max_age = cfg.max_distance_age
+        fresh = [h.value is not None and now - h.stamp <= max_age for h in self._held]
+        values = [math.nan if h.value is None else h.value for h in self._held]
+        inconsistent = self._consistency(values, fresh) if sum(fresh) >= 3 else None
+        if inconsistent is not None and not self._inconsistent[inconsistent]:
+            i = inconsistent
             events.append(FaultEvent(now, f"sensor {i + 1}", "inconsistent",
                                      f"sensor {i + 1}: {values[i]:.4f} m disagrees with the "
                                      f"others (their plane tilts more than "
                                      f"{cfg.max_relative_tilt_deg:g}° from the platform); "
                                      f"excluded"))
-        self._inconsistent = inconsistent
-        usable = fresh & ~inconsistent
-        if np.array_equal(usable, self._usable):  # the common case: nothing changed
-            return values, usable, events
-        for i in np.flatnonzero(self._usable & ~usable):
-            if inconsistent[i]:
-                continue  # already said
-            why = self._rejecting[i] or "no new sample"
-            events.append(FaultEvent(now, f"sensor {i + 1}", "excluded",
-                                     f"sensor {i + 1}: no valid reading for "
-                                     f"{cfg.max_distance_age:g} s ({why}); excluded"))
-        for i in np.flatnonzero(~self._usable & usable & self._ever_usable):
-            events.append(FaultEvent(now, f"sensor {i + 1}", "restored",
-                                     f"sensor {i + 1}: back in use"))
-        self._ever_usable |= usable
-        self._usable = usable
-        return values, usable, events
+        self._inconsistent = [i == inconsistent for i in range(self.n)]
+        usable = [f and not c for f, c in zip(fresh, self._inconsistent)]
+        if usable != self._usable:
+            for i in range(self.n):
+                if self._usable[i] and not usable[i] and not self._inconsistent[i]:
+                    why = self._rejecting[i] or "no new sample"
+                    events.append(FaultEvent(now, f"sensor {i + 1}", "excluded",
+                                             f"sensor {i + 1}: no valid reading for "
+                                             f"{max_age:g} s ({why}); excluded"))
+                elif not self._usable[i] and usable[i] and self._ever_usable[i]:
+                    events.append(FaultEvent(now, f"sensor {i + 1}", "restored",
+                                             f"sensor {i + 1}: back in use"))
+            self._ever_usable = [e or u for e, u in zip(self._ever_usable, usable)]
+            self._usable = usable
+        return np.array(values), np.array(usable, dtype=bool), events
 
-    def _relative_outliers(self, new: list[int], readings: np.ndarray) -> set[int]:
+    def _relative_outliers(self, new: list[int], readings: list[float]) -> set[int]:
         """Sensors whose change since their last accepted reading departs from the others'.
 
         The platform's own motion changes every reading alike (translation) or by at most
@@ -259,10 +260,9 @@ class DistanceMonitor:
         """
         deltas = {}
         for i in new:
-            raw, held = float(readings[i]), self._held[i]
+            raw, held = readings[i], self._held[i]
             # only against a recent reading: after a gap the change is not comparable
-            if (held.value is not None and math.isfinite(raw)
-                    and self._usable[i]):
+            if held.value is not None and math.isfinite(raw) and self._usable[i]:
                 deltas[i] = raw - held.value
         if len(deltas) < 3:
             return set()
@@ -312,17 +312,17 @@ class DistanceMonitor:
         held.offer(raw, stamp)
         return None
 
-    def _consistency(self, values: np.ndarray, fresh: np.ndarray) -> np.ndarray:
-        """Mask of the one sensor to exclude when the echoes' plane tilts too much."""
-        idx = np.flatnonzero(fresh)
-        key = idx.tobytes()
-        fit = self._fits.get(key)
+    def _consistency(self, values: list[float], fresh: list[bool]) -> int | None:
+        """The one sensor to exclude when the echoes' plane tilts too much, or None."""
+        idx = tuple(i for i in range(len(fresh)) if fresh[i])
+        fit = self._fits.get(idx)
         if fit is None:  # least squares of the plane z = c0 + c1 x + c2 y, one per sensor set
-            fit = self._fits[key] = np.linalg.pinv(self._design[idx])
-        coef = fit @ values[idx]
-        tilt = math.degrees(math.atan(math.hypot(coef[1], coef[2])))
-        out = np.zeros(self.n, dtype=bool)
-        if tilt > self.config.max_relative_tilt_deg:
-            worst = idx[int(np.argmax(np.abs(values[idx] - np.median(values[idx]))))]
-            out[worst] = True
-        return out
+            fit = self._fits[idx] = np.linalg.pinv(self._design[list(idx)]).tolist()
+        v = [values[i] for i in idx]
+        slope_x = sum(c * x for c, x in zip(fit[1], v))
+        slope_y = sum(c * x for c, x in zip(fit[2], v))
+        if math.degrees(math.atan(math.hypot(slope_x, slope_y))) <= \
+                self.config.max_relative_tilt_deg:
+            return None
+        median = float(np.median(v))
+        return max(idx, key=lambda i: abs(values[i] - median))
