@@ -36,6 +36,7 @@ from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.linalg.lapack import dgelss as _dgelss
 from scipy.linalg.lapack import dgesv as _dgesv
 from scipy.linalg.lapack import dpotrf as _dpotrf
 from scipy.linalg.lapack import dpotrs as _dpotrs
@@ -207,6 +208,15 @@ class TensionFeasibility:
     feasible: bool
     margin: float
     tensions: np.ndarray
+
+
+def _least_squares(a: Array, b: Array) -> Array:
+    """Minimum-norm least-squares solution of a x ≈ b (a m×n with m ≥ n), by LAPACK's SVD
+    solver (as ``numpy.linalg.lstsq`` with its default cut-off, without its overhead)."""
+    _, x, _, _, _, info = _dgelss(a, b, cond=np.finfo(float).eps * max(a.shape))
+    if info != 0:
+        raise ConvergenceError(f"least squares: LAPACK dgelss did not converge (info={info})")
+    return x[:a.shape[1]]
 
 
 @lru_cache(maxsize=8)
@@ -535,10 +545,10 @@ class Cdpr:
         for _ in range(max_iter):
             a = self._rows(u) / scale  # columns in m: δ = (ν, ρ φ)
             if mu == 0.0:
-                x = np.linalg.lstsq(a, -res, rcond=None)[0]
+                x = _least_squares(a, -res)
             else:
                 aug = np.vstack([a, math.sqrt(mu) * np.eye(6)])
-                x = np.linalg.lstsq(aug, np.concatenate([-res, np.zeros(6)]), rcond=None)[0]
+                x = _least_squares(aug, np.concatenate([-res, np.zeros(6)]))
             delta = x / scale
             f = min(1.0, _MAX_STEP_M / max(float(np.linalg.norm(delta[:3])), 1e-300),
                     _MAX_STEP_RAD / max(float(np.linalg.norm(delta[3:])), 1e-300))

@@ -319,9 +319,13 @@ def run_experiment(s: Scenario, out_dir: Path | None = None, *, force: bool = Fa
             raise
         finally:
             log.close()
-    wall = time.perf_counter() - start - (live.idle_s if live is not None else 0.0)
+    # the simulation's own time: the live view's pacing and the writing of log.csv are left
+    # out, as the figures, run.mcap and the report are
+    wall = (time.perf_counter() - start - (live.idle_s if live is not None else 0.0)
+            - log.write_time)
     metrics = run_metrics(exp, log, s.simulation.duration, {
         "wall_time_s": wall, "real_time_factor": s.simulation.duration / wall,
+        "log_write_time_s": log.write_time,
         "real_time_factor_target": real_time_target(s),
         **safety_metrics(exp.controller, counts)})
     if out_dir is not None:

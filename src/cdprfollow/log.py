@@ -43,6 +43,7 @@ The file is flushed every ``flush_every`` rows, so an interrupted run keeps what
 from __future__ import annotations
 
 import csv
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -103,6 +104,8 @@ class RunLog:
             + list(extra_columns)
         )
         self._n_extra = len(extra_columns)
+        self.write_time = 0.0
+        """Seconds spent formatting and writing rows to disk (the CSV's cost)."""
         self.index = {name: i for i, name in enumerate(self.columns)}
         self._raw: list[np.ndarray] = []
         self._blocks: list[np.ndarray] = []
@@ -249,10 +252,12 @@ class RunLog:
         data = np.vstack(self._blocks) if len(self._blocks) > 1 else self._blocks[0]
         self._blocks = [data]
         assert self._file is not None
+        start = time.perf_counter()
         self._file.write("".join(",".join(map(repr, row)) + "\n"
                                  for row in data[self._written:].tolist()))
         self._written = data.shape[0]
         self._file.flush()
+        self.write_time += time.perf_counter() - start
 
     def close(self) -> None:
         """Flush and close the file."""
