@@ -66,7 +66,9 @@ def test_command_does_not_depend_on_the_true_state() -> None:
     plant._pose = spatial.integrate_twist(plant.pose, [0.05, -0.03, 0.02, 0.1, -0.2, 0.3], 1.0)
     plant._tensions = plant.tensions * 3.0
     after = twin.update(meas).cable_velocity
-    np.testing.assert_array_equal(before, after)
+    # identical up to round-off: numpy's vectorised kernels may take alignment-dependent
+    # paths (a last-bit difference), while any use of the true state would show at 1e-3
+    np.testing.assert_allclose(before, after, rtol=1e-12, atol=1e-16)
 
 
 def test_converges_from_twenty_degrees_of_yaw() -> None:
