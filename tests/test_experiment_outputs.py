@@ -58,7 +58,7 @@ def test_run_writes_log_metrics_figures_report(tmp_path: Path) -> None:
     for name in ("log.csv", "metrics.json", "scenario.json", "report.md", "report.html",
                  "fig6_distance_error.png", "fig7a_vision_position.png",
                  "fig7b_vision_rotation.png", "fig8_ground_truth.png", "side_view.png",
-                 "tensions.png", "truth.png"):
+                 "tensions.png", "truth.png", "safety.png", "events.csv"):
         assert (out / name).stat().st_size > 0, name
     metrics = json.loads((out / "metrics.json").read_text())
     for key in ("settling_time_s", "final_distance_error_mm", "final_orientation_error_deg",

@@ -528,3 +528,5 @@ def draw_figures(exp: Experiment, log: RunLog, metrics: dict[str, Any], out_dir:
         cv2.imwrite(str(out_dir / "camera_frame.png"), camera.draw_detections())
     if "swing" in log.columns:
         figures.swing(log, metrics, ts, out_dir / "swing.png")
+    figures.safety(log, exp.controller.events, exp.controller.config.monitor.max_camera_age,
+                   metrics, ts, out_dir / "safety.png")

@@ -229,3 +229,73 @@ def truth(log: RunLog, metrics: dict[str, Any], path_start: float, out: Path) ->
     _events(a2, metrics, path_start)
     a1.set_title("Ground truth: distance and parallelism to the true surface")
     return _save(fig, out)
+
+
+_PHASE_NAMES = ("waiting", "hold", "path", "arrived", "fault", "degraded")
+_PHASE_COLOURS = {"waiting": "0.75", "hold": "tab:blue", "path": "tab:green",
+                  "arrived": "tab:cyan", "fault": "tab:red", "degraded": "tab:orange"}
+
+
+def safety(log: RunLog, events: list[Any], max_camera_age: float, metrics: dict[str, Any],
+           path_start: float, out: Path) -> Path:
+    """What the controller did about its inputs: phases, sensors in use, camera age, events.
+
+    Args:
+        log: the run's log (``phase``, ``sensors_used``, ``cam_age``, ``dist_err``).
+        events: the controller's fault events (:class:`cdprfollow.monitoring.FaultEvent`).
+        max_camera_age: the bound on the camera's age (s).
+        metrics: the run's metrics (crease time).
+        path_start: when the path starts (s).
+        out: PNG path.
+    """
+    t = log["t"]
+    phase = log["phase"]
+    fig, (a0, a1, a2) = plt.subplots(3, 1, figsize=(7, 5.6), sharex=True,
+                                     gridspec_kw={"height_ratios": [1.2, 1.0, 1.2]})
+    # phases as coloured spans; degraded and fault stand out
+    for code, name in enumerate(_PHASE_NAMES):
+        on = phase == code
+        if on.any():
+            a0.fill_between(t, 0, 1, where=on, step="post",
+                            alpha=0.7 if name in ("fault", "degraded") else 0.25,
+                            color=_PHASE_COLOURS[name], label=name, lw=0)
+    a0.set_yticks([])
+    a0.set_ylim(0, 1)
+    a0.legend(fontsize=7, ncol=6, loc="upper center", bbox_to_anchor=(0.5, -0.02))
+    a0.set_title(f"Safety: phases, sensors in use, camera age; {len(events)} fault event(s)")
+    by_time: dict[float, list[str]] = {}
+    for e in events:  # one label per instant: "excluded, degraded"
+        kinds = by_time.setdefault(round(e.time, 3), [])
+        if e.kind not in kinds:
+            kinds.append(e.kind)
+    for when, kinds in by_time.items():
+        a0.axvline(when, color="k", lw=0.6)
+        a0.text(when, 0.97, " " + ", ".join(kinds), rotation=90, fontsize=6, va="top")
+    # sensors in use: one row per sensor
+    used = log["sensors_used"]
+    n = int(np.nanmax(np.log2(np.where(used > 0, used, 1)))) + 1 if np.isfinite(used).any() \
+        else 0
+    n = max(n, log.n_sensors)
+    for i in range(n):
+        bit = np.where(np.isfinite(used), (used.astype(np.int64, copy=False) >> i) & 1, 0)
+        a1.fill_between(t, i + 0.1, i + 0.9, where=bit > 0, step="post", color="tab:green",
+                        alpha=0.7, lw=0)
+        a1.fill_between(t, i + 0.1, i + 0.9, where=bit == 0, step="post", color="tab:red",
+                        alpha=0.25, lw=0)
+    a1.set_yticks(np.arange(n) + 0.5, [f"s{i + 1}" for i in range(n)])
+    a1.set_ylim(0, n)
+    a1.set_ylabel("in use")
+    age = log["cam_age"]
+    age_ms = np.where(np.isfinite(age), age, np.nan) * 1e3
+    bound = max_camera_age * 1e3
+    a2.plot(t, age_ms, lw=1.0, label="platform tag's age")
+    a2.axhline(bound, color="tab:red", lw=0.8, ls="--", label=f"bound {bound:.0f} ms")
+    top = float(np.nanmax(age_ms)) if np.isfinite(age_ms).any() else bound
+    a2.set_ylim(0.0, max(1.3 * bound, min(top * 1.1, 6.0 * bound)))
+    a2.set_ylabel("camera age (ms)")
+    a2.set_xlabel("time (s)")
+    a2.legend(fontsize=7)
+    a2.grid(alpha=0.3)
+    for ax in (a1, a2):
+        _events(ax, metrics, path_start)
+    return _save(fig, out)

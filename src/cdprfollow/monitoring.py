@@ -143,8 +143,10 @@ class DistanceMonitor:
     1. *range*: NaN, ±inf or outside [min_range, max_range] is no echo (REP 117: no reading);
     2. *stuck*: the raw value has repeated exactly for ``stuck_time``;
     3. *spike*: it differs from the last accepted reading by more than
-       ``max_rate·Δt + jump_tolerance``; a new level is accepted once ``recover_samples``
-       consecutive samples agree with each other at that rate (a real step, or recovery);
+       ``max_rate·Δt + jump_tolerance``, or its change differs from the median change of the
+       sensors by more than ``max_relative_jump``; a new level is accepted once
+       ``recover_samples`` consecutive samples agree with each other (a real step, or
+       recovery);
     4. otherwise it is accepted.
 
     A sensor is *usable* while its last accepted reading is younger than

@@ -117,6 +117,7 @@ FIGURES = [
     ("tensions.png", "Cable tensions"),
     ("swing.png", "Swing of the platform (dynamic plant)"),
     ("camera_frame.png", "The rendered camera's last frame, with the detected tags"),
+    ("safety.png", "Safety: phases, distance sensors in use, camera age and fault events"),
 ]
 
 
