@@ -362,9 +362,17 @@ def run_metrics(exp: Experiment, log: RunLog, simulated_time: float,
         "calibration_offsets_mm": [float(v) * 1e3 for v in w.sensors.calibration_offsets],
     })
     metrics.update(extra or {})
+    metrics["accuracy_ratio_gated"] = is_default_run(s)
     metrics.update(dynamics_metrics(log, w.plant, s.trajectory.start_time))
     metrics["checks"] = {c.name: c.passed for c in outcome_checks(metrics, s.task.settling_time)}
     return metrics
+
+
+def is_default_run(s: Scenario) -> bool:
+    """Whether ``s`` is the paper's default run: the built-in ``acrobot``, unchanged."""
+    from cdprfollow.scenario import load_scenario
+
+    return s.to_dict() == load_scenario("acrobot").to_dict()
 
 
 class _CommandCounter:

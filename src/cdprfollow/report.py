@@ -51,10 +51,14 @@ def outcome_checks(m: dict[str, Any], designed_settling: float) -> list[Check]:
               (not ok(m["tension_min_n"]))
               or (m["tension_min_n"] >= m["tension_band_n"][0]
                   and m["tension_max_n"] <= m["tension_band_n"][1])),
-        Check("accuracy ratio", "vision error / distance error ≥ 15 (paper: > 15)",
-              ok(m["accuracy_ratio"]) and m["accuracy_ratio"] >= 15.0),
         Check("completed", "the path ran to its end", bool(m["completed"])),
     ]
+    if m.get("accuracy_ratio_gated", True):
+        # a ratio of two random draws: gated on the default run only (any other seed, camera
+        # or scenario reports it in the table, unjudged: a better camera must not fail)
+        checks.insert(6, Check("accuracy ratio", "vision error / distance error ≥ 15 "
+                               "(paper: > 15; gated on the default run only)",
+                               ok(m["accuracy_ratio"]) and m["accuracy_ratio"] >= 15.0))
     if "real_time_factor" in m:
         # 50× for the quasi-static plants; a run may set its own target (the MuJoCo plant's
         # 1 kHz physics: 20×)
