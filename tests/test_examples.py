@@ -96,3 +96,13 @@ def test_api_doc_lists_every_public_name() -> None:
     doc = (EXAMPLES.parent / "docs" / "api.md").read_text(encoding="utf-8")
     missing = [n for n in cdprfollow.__all__ if f"`{n}`" not in doc]
     assert not missing, f"docs/api.md does not list {missing}"
+
+
+def test_rehearse_a_fault_example(capsys) -> None:
+    out = _run_example("rehearse_a_fault.py", capsys)
+    kinds = [line[22:32].strip() for line in out.splitlines() if line.startswith("  ")]
+    assert kinds[:3] == ["no_echo", "excluded", "degraded"]
+    assert "stale" in kinds and kinds.count("resumed") == 2
+    worst = float(out.split("meanwhile ")[1].split(" mm")[0])
+    assert worst < 6.0  # distance kept on two sensors, then braked: a few millimetres
+    assert "final phase: arrived" in out
