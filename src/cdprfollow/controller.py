@@ -328,8 +328,9 @@ class SurfaceFollowingController:
             held = self._tags.setdefault(name, HeldInput())
             late = t - stamp > max_age
             self._condition(t, f"late {name}", late, f"camera {name}", "late",
-                            lambda: f"camera {name}: a frame {t - stamp:.2f} s old arrived "
-                                    f"(more than {max_age:g} s); ignored")
+                            lambda name=name, age=t - stamp:
+                                f"camera {name}: a frame {age:.2f} s old arrived (more than "
+                                f"{max_age:g} s); ignored")
             if not late:
                 held.offer(pose, stamp)
         return values, usable
