@@ -38,6 +38,21 @@ def test_default_run_meets_the_papers_outcomes(default_run) -> None:
     assert m["completed"]
 
 
+def test_accuracy_ratio_is_gated_on_the_default_run_only(default_run) -> None:
+    """Issue 3: "a ratio of two random draws: gate on it for this default run only"."""
+    from cdprfollow.report import outcome_checks
+
+    assert default_run.metrics["accuracy_ratio_gated"] is True
+    assert "accuracy ratio" in default_run.metrics["checks"]
+    other = dict(default_run.metrics, accuracy_ratio_gated=False, accuracy_ratio=3.0)
+    names = [c.name for c in outcome_checks(other, 3.4)]
+    assert "accuracy ratio" not in names and "final distance error" in names
+    from cdprfollow.experiment import is_default_run
+
+    assert not is_default_run(load_scenario("acrobot", seed=1))
+    assert not is_default_run(load_scenario("acrobot", ["camera.model=rendered"]))
+
+
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_other_seeds_reach_the_sensing_floor(seed: int) -> None:
     m = run_experiment(load_scenario("acrobot", seed=seed)).metrics
