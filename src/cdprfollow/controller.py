@@ -42,7 +42,8 @@ from scipy.linalg.lapack import dgesvd as _dgesvd
 
 from cdprfollow import baselines, control, spatial
 from cdprfollow.cdpr import Cdpr
-from cdprfollow.errors import CdprFollowError, ConvergenceError, ModelError
+from cdprfollow.errors import (CdprFollowError, ConvergenceError, ModelError,
+                               require_finite_fields)
 from cdprfollow.monitoring import DistanceMonitor, FaultEvent, HeldInput, MonitorConfig
 from cdprfollow.preflight import PreflightResult, check_line
 from cdprfollow.tasks import DistanceTask, PoseTask
@@ -132,18 +133,13 @@ class ControllerConfig:
     start_timeout: float = 10.0
 
     def __post_init__(self) -> None:
-        for name in ("desired_distance", "lambda1", "gain_ratio", "rtol", "max_cable_velocity",
-                     "max_cable_acceleration", "period", "v_max", "a_max", "waypoint_period",
-                     "tension_gain", "preflight_spacing", "start_tolerance", "start_timeout"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
-                raise ModelError(f"ControllerConfig.{name}: expected a finite value > 0, "
-                                 f"got {value!r}")
-        for name in ("preflight_position_margin", "tension_margin", "slack_tension"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value >= 0):
-                raise ModelError(f"ControllerConfig.{name}: expected a finite value ≥ 0, "
-                                 f"got {value!r}")
+        require_finite_fields(self, (
+            "desired_distance", "lambda1", "gain_ratio", "rtol", "max_cable_velocity",
+            "max_cable_acceleration", "period", "v_max", "a_max", "waypoint_period",
+            "tension_gain", "preflight_spacing", "start_tolerance", "start_timeout"),
+            positive=True)
+        require_finite_fields(self, ("preflight_position_margin", "tension_margin",
+                                     "slack_tension"), positive=False)
         if self.law not in LAWS:
             raise ModelError(f"ControllerConfig.law: expected one of "
                              f"{', '.join(repr(x) for x in LAWS)}, got {self.law!r}")

@@ -7,6 +7,8 @@ physics is at fault. Messages name what was expected and what was given.
 
 from __future__ import annotations
 
+import math
+
 
 class CdprFollowError(Exception):
     """Base class of every error raised by cdpr-follow on purpose."""
@@ -43,3 +45,16 @@ class RunInterrupted(KeyboardInterrupt):
         super().__init__(f"interrupted by {signal_name}")
         self.signal_number = signal_number
         self.signal_name = signal_name
+
+
+def require_finite_fields(owner: object, names: tuple[str, ...], *, positive: bool) -> None:
+    """Raise :class:`ModelError` unless each named attribute of ``owner`` is finite and > 0
+    (``positive``) or ≥ 0; the message names ``Class.field``, the bound and the value."""
+    cls = type(owner).__name__
+    for name in names:
+        value = getattr(owner, name)
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool) \
+            and math.isfinite(value) and (value > 0 if positive else value >= 0)
+        if not ok:
+            bound = "> 0" if positive else "≥ 0"
+            raise ModelError(f"{cls}.{name}: expected a finite value {bound}, got {value!r}")

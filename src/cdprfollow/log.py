@@ -298,7 +298,7 @@ def _sensor_mask(mask: np.ndarray | None) -> float:
     """Bit i set for sensor i + 1 in use (NaN when the controller did not say)."""
     if mask is None:
         return float("nan")
-    return float(sum(1 << i for i in np.flatnonzero(mask)))
+    return float(np.left_shift(1, np.flatnonzero(mask)).sum())
 
 
 def _quaternions(flat_rotations: np.ndarray) -> np.ndarray:

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from cdprfollow.errors import ModelError
+from cdprfollow.errors import ModelError, require_finite_fields
 
 EVENT_KINDS = (
     "no_echo", "spike", "stuck", "inconsistent", "recovered", "excluded", "restored",
@@ -97,15 +97,10 @@ class MonitorConfig:
     max_camera_age: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in ("max_rate", "jump_tolerance", "max_relative_jump", "max_relative_tilt_deg",
-                     "max_distance_age", "max_camera_age"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ModelError(f"MonitorConfig.{name}: expected a finite value > 0, "
-                                 f"got {value!r}")
-        if not (math.isfinite(self.stuck_time) and self.stuck_time >= 0.0):
-            raise ModelError(f"MonitorConfig.stuck_time: expected a finite value ≥ 0 (0 "
-                             f"disables the check), got {self.stuck_time!r}")
+        require_finite_fields(self, ("max_rate", "jump_tolerance", "max_relative_jump",
+                                     "max_relative_tilt_deg", "max_distance_age",
+                                     "max_camera_age"), positive=True)
+        require_finite_fields(self, ("stuck_time",), positive=False)  # 0: no stuck check
         if not 0.0 <= self.min_range < self.max_range or not math.isfinite(self.max_range):
             raise ModelError(f"MonitorConfig: expected 0 ≤ min_range < max_range (finite, m), "
                              f"got {self.min_range!r}, {self.max_range!r}")
