@@ -245,7 +245,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="run a scenario and write its log, metrics, figures, report",
                          description="Run a scenario (default: the paper's experiment) and write "
-                                     "log.csv, metrics.json, figures (PNG) and report.html/.md.")
+                                     "log.csv, events.csv (the controller's fault events), "
+                                     "metrics.json, figures (PNG), report.html/.md and, with "
+                                     "the foxglove extra, run.mcap. Faults to rehearse go in "
+                                     "the scenario, e.g. --set 'faults=[{kind=\"no_echo\","
+                                     "sensor=2,start=12,duration=3}]' (docs/faults.md).")
     run.add_argument("scenario", nargs="?", default="acrobot",
                      help="built-in scenario name or path to a TOML file (default: acrobot)")
     run.add_argument("--out", required=True, metavar="DIR", help="output directory")
