@@ -7,9 +7,9 @@ import time
 
 import numpy as np
 
-from cdprfollow.experiment import build_experiment
-from cdprfollow.scenario import load_scenario
-from cdprfollow.simulation import world_tag_poses
+from cdprfollow.study.experiment import build_experiment
+from cdprfollow.study.scenario import load_scenario
+from cdprfollow.sim.world import world_tag_poses
 
 TARGET_FPS = 30.0
 
@@ -36,7 +36,7 @@ def run() -> list[dict]:
 
 def _closed_loop() -> dict:
     """One row: the whole default run (26 s simulated) with ``camera.model=rendered``."""
-    from cdprfollow.experiment import run_experiment
+    from cdprfollow.study.experiment import run_experiment
 
     s = load_scenario("acrobot", ["camera.model=rendered"])
     start = time.perf_counter()

@@ -25,8 +25,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from cdprfollow import control
-from cdprfollow import spatial as sp
+from cdprfollow.control import laws as control
+from cdprfollow.model import spatial as sp
 
 RCOND = 1e-6
 SENSORS_XY = np.array([[0.06, 0.0], [-0.03, 0.052], [-0.03, -0.052]])

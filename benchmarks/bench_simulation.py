@@ -9,8 +9,8 @@ from __future__ import annotations
 import statistics
 import time
 
-from cdprfollow.experiment import run_experiment
-from cdprfollow.scenario import load_scenario
+from cdprfollow.study.experiment import run_experiment
+from cdprfollow.study.scenario import load_scenario
 
 TARGET_REAL_TIME_FACTOR = 50.0
 

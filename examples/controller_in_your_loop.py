@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from cdprfollow.controller import ControllerConfig, Measurements, SurfaceFollowingController
-from cdprfollow.experiment import build_experiment, mp_tag_mounting, nominal_robot
-from cdprfollow.scenario import load_scenario
-from cdprfollow.simulation import world_tag_poses
+from cdprfollow.control.controller import ControllerConfig, Measurements, SurfaceFollowingController
+from cdprfollow.study.experiment import build_experiment, mp_tag_mounting, nominal_robot
+from cdprfollow.study.scenario import load_scenario
+from cdprfollow.sim.world import world_tag_poses
 
 scenario = load_scenario("acrobot")
 world = build_experiment(scenario).world          # stands in for your robot

@@ -14,9 +14,9 @@ import dataclasses
 import numpy as np
 
 from cdprfollow import Cdpr, SurfaceFollowingController, acrobot, load_scenario, simulate
-from cdprfollow.experiment import build_experiment, controller_config, mp_tag_mounting
-from cdprfollow.plants import ElasticPlant
-from cdprfollow.spatial import make_pose
+from cdprfollow.study.experiment import build_experiment, controller_config, mp_tag_mounting
+from cdprfollow.sim.plants import ElasticPlant
+from cdprfollow.model.spatial import make_pose
 
 # 1. The geometry (m). Pulleys in pairs at the four top corners of a 1.5 × 1.4 m frame,
 #    1.4 m high (F_w: z up).

@@ -1,6 +1,6 @@
 """Follow a surface of your own, given as a height map (a grid of heights, e.g. from a scan).
 
-``cdprfollow.surfaces.HeightMap`` interpolates the grid with a bicubic spline; the simulated
+``cdprfollow.sim.surfaces.HeightMap`` interpolates the grid with a bicubic spline; the simulated
 distance sensors cast their beams on it, the tags are stuck on it, and the controller follows
 it without knowing it:
 
@@ -14,7 +14,7 @@ import dataclasses
 import numpy as np
 
 from cdprfollow import HeightMap, load_scenario, simulate
-from cdprfollow.experiment import build_experiment, tag_pose_on_surface
+from cdprfollow.study.experiment import build_experiment, tag_pose_on_surface
 
 # 1. The height map (m): a floor with a smooth 6 cm bump across the path, on a 2 cm grid.
 x = np.arange(0.2, 1.0001, 0.02)

@@ -1,4 +1,4 @@
-"""Baseline laws (cdprfollow.baselines): inverse-variance weighting, PBVS alone, full GPM."""
+"""Baseline laws (cdprfollow.control.baselines): inverse-variance weighting, PBVS alone, full GPM."""
 
 from __future__ import annotations
 
@@ -9,16 +9,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cdprfollow import baselines as bl
-from cdprfollow import spatial as sp
-from cdprfollow.controller import LAWS, ControllerConfig, Measurements
+from cdprfollow.control import baselines as bl
+from cdprfollow.model import spatial as sp
+from cdprfollow.control.controller import LAWS, ControllerConfig, Measurements
 from cdprfollow.errors import ModelError
-from cdprfollow.experiment import build_experiment
-from cdprfollow.scenario import load_scenario
-from cdprfollow.sensors.distance import DistanceSensorArray, DistanceSensorSpec
-from cdprfollow.simulation import world_tag_poses
-from cdprfollow.surfaces import Plane
-from cdprfollow.tasks import DistanceTask
+from cdprfollow.study.experiment import build_experiment
+from cdprfollow.study.scenario import load_scenario
+from cdprfollow.sim.sensors.distance import DistanceSensorArray, DistanceSensorSpec
+from cdprfollow.sim.world import world_tag_poses
+from cdprfollow.sim.surfaces import Plane
+from cdprfollow.control.tasks import DistanceTask
 
 POSITIONS = np.array([[0.0, -0.07, 0.0], [0.0606, 0.035, 0.0], [-0.0606, 0.035, 0.0]])
 LEVEL = np.diag([1.0, -1.0, -1.0])

@@ -10,15 +10,15 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from cdprfollow.errors import ModelError
-from cdprfollow.sensors.camera import (
+from cdprfollow.sim.sensors.camera import (
     CameraSpec,
     StatisticalCamera,
     TagObservation,
     TagSpec,
     look_at,
 )
-from cdprfollow.spatial import is_rotation, make_pose, rotation_about, se3_inv, so3_log
-from cdprfollow.trajectory import target_pose_from_tag
+from cdprfollow.model.spatial import is_rotation, make_pose, rotation_about, se3_inv, so3_log
+from cdprfollow.control.trajectory import target_pose_from_tag
 
 # Round-off on poses of metre size composed through a handful of 4×4 products.
 EXACT = 1e-12
@@ -509,9 +509,9 @@ def test_tag_and_camera_arguments() -> None:
 def test_scenario_calibration_defaults_are_the_models_defaults() -> None:
     """One set of numbers: the scenario's calibration errors are CameraSpec's and RenderSpec's
     defaults, and the built cameras draw them (times ``camera.error_scale``)."""
-    from cdprfollow.experiment import build_experiment
-    from cdprfollow.scenario import load_scenario
-    from cdprfollow.sensors.rendered import RenderSpec
+    from cdprfollow.study.experiment import build_experiment
+    from cdprfollow.study.scenario import load_scenario
+    from cdprfollow.sim.sensors.rendered import RenderSpec
 
     c = load_scenario("acrobot").camera
     spec, render = CameraSpec(pose=np.eye(4)), RenderSpec()

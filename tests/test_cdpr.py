@@ -12,10 +12,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import minimize
 
-from cdprfollow import spatial as sp
-from cdprfollow.cdpr import Cdpr, TensionFeasibility
+from cdprfollow.model import spatial as sp
+from cdprfollow.model.cdpr import Cdpr, TensionFeasibility
 from cdprfollow.errors import ConvergenceError, InfeasibleError, ModelError
-from cdprfollow.robots import (
+from cdprfollow.model.robots import (
     ACROBOT_CASPR_PLATFORM_POINTS,
     ACROBOT_EXIT_POINTS,
     acrobot,

@@ -12,11 +12,11 @@ import copy
 import numpy as np
 import pytest
 
-from cdprfollow import spatial
-from cdprfollow.controller import Measurements
-from cdprfollow.experiment import build_experiment, run_experiment
-from cdprfollow.scenario import load_scenario
-from cdprfollow.simulation import simulate
+from cdprfollow.model import spatial
+from cdprfollow.control.controller import Measurements
+from cdprfollow.study.experiment import build_experiment, run_experiment
+from cdprfollow.study.scenario import load_scenario
+from cdprfollow.sim.world import simulate
 
 
 @pytest.fixture(scope="module")
@@ -40,14 +40,14 @@ def test_default_run_meets_the_papers_outcomes(default_run) -> None:
 
 def test_accuracy_ratio_is_gated_on_the_default_run_only(default_run) -> None:
     """Issue 3: "a ratio of two random draws: gate on it for this default run only"."""
-    from cdprfollow.report import outcome_checks
+    from cdprfollow.study.report import outcome_checks
 
     assert default_run.metrics["accuracy_ratio_gated"] is True
     assert "accuracy ratio" in default_run.metrics["checks"]
     other = dict(default_run.metrics, accuracy_ratio_gated=False, accuracy_ratio=3.0)
     names = [c.name for c in outcome_checks(other, 3.4)]
     assert "accuracy ratio" not in names and "final distance error" in names
-    from cdprfollow.experiment import is_default_run
+    from cdprfollow.study.experiment import is_default_run
 
     assert not is_default_run(load_scenario("acrobot", seed=1))
     assert not is_default_run(load_scenario("acrobot", ["camera.model=rendered"]))

@@ -7,8 +7,8 @@ import csv
 import pytest
 
 from cdprfollow import cli
-from cdprfollow.compare import parse_laws, run_compare, stats
-from cdprfollow.sweep import SweepError
+from cdprfollow.study.compare import parse_laws, run_compare, stats
+from cdprfollow.study.sweep import SweepError
 
 SHORT = ["--set", "simulation.duration=10", "--set", "trajectory.start_time=6"]
 

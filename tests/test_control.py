@@ -20,8 +20,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cdprfollow import control
-from cdprfollow import spatial as sp
+from cdprfollow.control import laws as control
+from cdprfollow.model import spatial as sp
 from cdprfollow.errors import ModelError
 
 EPS = np.finfo(float).eps

@@ -5,12 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cdprfollow import control, spatial
-from cdprfollow.controller import ControllerConfig, Measurements, SurfaceFollowingController
+from cdprfollow.control import laws as control
+
+from cdprfollow.model import spatial
+from cdprfollow.control.controller import ControllerConfig, Measurements, SurfaceFollowingController
 from cdprfollow.errors import ModelError
-from cdprfollow.experiment import build_experiment, mp_tag_mounting, nominal_robot
-from cdprfollow.scenario import load_scenario
-from cdprfollow.simulation import simulate, world_tag_poses
+from cdprfollow.study.experiment import build_experiment, mp_tag_mounting, nominal_robot
+from cdprfollow.study.scenario import load_scenario
+from cdprfollow.sim.world import simulate, world_tag_poses
 
 
 @pytest.fixture(scope="module")
@@ -137,7 +139,7 @@ def test_nan_never_reaches_the_command(settled) -> None:
 def test_a_failing_law_brakes_instead_of_raising(settled, monkeypatch) -> None:
     import copy
 
-    from cdprfollow import control as control_module
+    from cdprfollow.control import laws as control_module
     from cdprfollow.errors import ConvergenceError
 
     exp, meas = settled

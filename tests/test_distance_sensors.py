@@ -10,9 +10,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cdprfollow.errors import ModelError
-from cdprfollow.sensors.distance import DistanceSensorArray, DistanceSensorSpec
-from cdprfollow.spatial import make_pose, rotation_about
-from cdprfollow.surfaces import HeightMap, Plane, Surface, fuselage_scene
+from cdprfollow.sim.sensors.distance import DistanceSensorArray, DistanceSensorSpec
+from cdprfollow.model.spatial import make_pose, rotation_about
+from cdprfollow.sim.surfaces import HeightMap, Plane, Surface, fuselage_scene
 
 EPS = np.finfo(float).eps
 UPRIGHT = np.diag([1.0, -1.0, -1.0])  # ʷR_p of the nominal pose: z_p down

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from cdprfollow.scenario import scenario_reference
+from cdprfollow.study.scenario import scenario_reference
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "scenario.md"
 

@@ -21,7 +21,7 @@ def test_controller_in_your_loop_example_settles(capsys) -> None:
 
 
 def test_readme_snippet() -> None:
-    from cdprfollow.control import gpm_velocity
+    from cdprfollow.control.laws import gpm_velocity
 
     j1 = np.random.default_rng(0).normal(size=(3, 8))
     j2 = np.random.default_rng(1).normal(size=(6, 8))
@@ -83,7 +83,7 @@ def test_public_api_imports() -> None:
     assert set(cdprfollow.__all__) <= set(dir(cdprfollow))
     # the names are lazy: importing the package alone loads neither numpy nor the simulator
     code = ("import sys, cdprfollow; "
-            "print(any(m in sys.modules for m in ('numpy', 'cdprfollow.controller')))")
+            "print(any(m in sys.modules for m in ('numpy', 'cdprfollow.control.controller')))")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     assert res.stdout.strip() == "False"

@@ -8,15 +8,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cdprfollow import spatial
+from cdprfollow.model import spatial
 from cdprfollow.cli import main
-from cdprfollow.experiment import LEVEL, build_experiment, run_experiment
-from cdprfollow.log import read_csv_log
-from cdprfollow.metrics import sensing_floor
-from cdprfollow.scenario import load_scenario
-from cdprfollow.sensors.distance import DistanceSensorArray, DistanceSensorSpec
-from cdprfollow.simulation import _SampledInput
-from cdprfollow.surfaces import Plane
+from cdprfollow.study.experiment import LEVEL, build_experiment, run_experiment
+from cdprfollow.study.log import read_csv_log
+from cdprfollow.study.metrics import sensing_floor
+from cdprfollow.study.scenario import load_scenario
+from cdprfollow.sim.sensors.distance import DistanceSensorArray, DistanceSensorSpec
+from cdprfollow.sim.world import _SampledInput
+from cdprfollow.sim.surfaces import Plane
 
 SHORT = ["simulation.duration=10.0", "trajectory.start_time=6.0"]
 
@@ -81,8 +81,8 @@ def test_run_writes_log_metrics_figures_report(tmp_path: Path) -> None:
 
 def test_log_is_written_incrementally(tmp_path: Path) -> None:
     """An interrupted run keeps what it had: rows reach the disk while the run goes on."""
-    from cdprfollow.log import RunLog
-    from cdprfollow.simulation import simulate
+    from cdprfollow.study.log import RunLog
+    from cdprfollow.sim.world import simulate
 
     exp = build_experiment(load_scenario("acrobot", SHORT))
     path = tmp_path / "log.csv"

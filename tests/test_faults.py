@@ -10,13 +10,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cdprfollow.controller import Measurements, SurfaceFollowingController
-from cdprfollow.experiment import build_experiment, mp_tag_mounting, nominal_robot
-from cdprfollow.faults import FaultInjector, FaultSpec
+from cdprfollow.control.controller import Measurements, SurfaceFollowingController
+from cdprfollow.study.experiment import build_experiment, mp_tag_mounting, nominal_robot
+from cdprfollow.sim.faults import FaultInjector, FaultSpec
 from cdprfollow.errors import ModelError
-from cdprfollow.log import PHASES
-from cdprfollow.scenario import load_scenario
-from cdprfollow.simulation import simulate
+from cdprfollow.study.log import PHASES
+from cdprfollow.study.scenario import load_scenario
+from cdprfollow.sim.world import simulate
 
 
 def run(*overrides: str, duration: float = 26.0):
@@ -179,7 +179,7 @@ def test_slack_cables_in_the_plant_hold_the_path_until_the_tension_task_restores
 
 
 def test_saturation_is_reported() -> None:
-    from cdprfollow.experiment import run_experiment
+    from cdprfollow.study.experiment import run_experiment
 
     result = run_experiment(load_scenario("acrobot", ["control.max_cable_velocity=0.004"]))
     m = result.metrics

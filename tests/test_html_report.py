@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cdprfollow.experiment import run_experiment
-from cdprfollow.scenario import load_scenario
+from cdprfollow.study.experiment import run_experiment
+from cdprfollow.study.scenario import load_scenario
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 WIDTH, HEIGHT = 1280, 2000

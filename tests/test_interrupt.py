@@ -12,9 +12,9 @@ from pathlib import Path
 
 import pytest
 
-from cdprfollow.files import atomic_path, events_csv, read_events_csv, write_text_atomic
-from cdprfollow.log import read_csv_log
-from cdprfollow.monitoring import FaultEvent
+from cdprfollow.study.files import atomic_path, events_csv, read_events_csv, write_text_atomic
+from cdprfollow.study.log import read_csv_log
+from cdprfollow.control.monitoring import FaultEvent
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])

@@ -13,11 +13,11 @@ pytest.importorskip("foxglove", reason="needs the foxglove extra (Foxglove SDK)"
 websockets = pytest.importorskip("websockets", reason="needs the websockets client")
 
 from cdprfollow.errors import ScenarioError  # noqa: E402
-from cdprfollow.experiment import build_experiment, run_experiment  # noqa: E402
-from cdprfollow.foxglove_log import TOPICS  # noqa: E402
-from cdprfollow.live import LiveView  # noqa: E402
-from cdprfollow.scenario import load_scenario  # noqa: E402
-from cdprfollow.simulation import simulate  # noqa: E402
+from cdprfollow.study.experiment import build_experiment, run_experiment  # noqa: E402
+from cdprfollow.viz.foxglove_log import TOPICS  # noqa: E402
+from cdprfollow.viz.live import LiveView  # noqa: E402
+from cdprfollow.study.scenario import load_scenario  # noqa: E402
+from cdprfollow.sim.world import simulate  # noqa: E402
 
 SHORT = ["simulation.duration=1.5", "trajectory.start_time=1"]
 

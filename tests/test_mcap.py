@@ -11,9 +11,9 @@ import pytest
 pytest.importorskip("foxglove", reason="needs the foxglove extra (Foxglove SDK)")
 reader_mod = pytest.importorskip("mcap.reader", reason="needs the mcap package")
 
-from cdprfollow import foxglove_log  # noqa: E402
-from cdprfollow.experiment import run_experiment  # noqa: E402
-from cdprfollow.scenario import load_scenario  # noqa: E402
+from cdprfollow.viz import foxglove_log  # noqa: E402
+from cdprfollow.study.experiment import run_experiment  # noqa: E402
+from cdprfollow.study.scenario import load_scenario  # noqa: E402
 
 
 @pytest.fixture(scope="module")

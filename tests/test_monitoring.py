@@ -1,4 +1,4 @@
-"""The distance-sensor monitor and the held inputs (cdprfollow.monitoring)."""
+"""The distance-sensor monitor and the held inputs (cdprfollow.control.monitoring)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from cdprfollow.errors import ModelError
-from cdprfollow.monitoring import DistanceMonitor, HeldInput, MonitorConfig
+from cdprfollow.control.monitoring import DistanceMonitor, HeldInput, MonitorConfig
 
 POSITIONS = np.array([[0.0, -0.07, 0.0], [0.0606, 0.035, 0.0], [-0.0606, 0.035, 0.0]])
 PERIOD = 0.08  # s, the ultrasonic sensors' rate

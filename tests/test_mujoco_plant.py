@@ -10,17 +10,17 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
-from cdprfollow import spatial  # noqa: E402
-from cdprfollow.experiment import (  # noqa: E402
+from cdprfollow.model import spatial  # noqa: E402
+from cdprfollow.study.experiment import (  # noqa: E402
     build_experiment,
     build_surface,
     initial_pose,
     nominal_robot,
     run_experiment,
 )
-from cdprfollow.plants import ElasticPlant  # noqa: E402
-from cdprfollow.plants.mujoco import MujocoPlant  # noqa: E402
-from cdprfollow.scenario import load_scenario  # noqa: E402
+from cdprfollow.sim.plants import ElasticPlant  # noqa: E402
+from cdprfollow.sim.plants.mujoco import MujocoPlant  # noqa: E402
+from cdprfollow.study.scenario import load_scenario  # noqa: E402
 
 DT = 1.0 / 30.0
 
@@ -167,7 +167,7 @@ def test_the_experiment_runs_on_the_mujoco_plant_and_follows_the_plane() -> None
 
 
 def test_video_fails_with_one_clear_line_without_gl(monkeypatch) -> None:
-    from cdprfollow.video import VideoError, select_gl
+    from cdprfollow.viz.video import VideoError, select_gl
 
     monkeypatch.setenv("MUJOCO_GL", "no-such-backend")
     with pytest.raises(VideoError) as info:
@@ -181,7 +181,7 @@ def test_video_of_a_short_run(tmp_path) -> None:
     import subprocess
     import sys
 
-    from cdprfollow.video import VideoError, select_gl
+    from cdprfollow.viz.video import VideoError, select_gl
 
     try:
         select_gl()
@@ -210,7 +210,7 @@ def test_bad_parameters_are_refused(setup, kwargs) -> None:
 
 
 def test_without_mujoco_the_plant_says_what_to_install(monkeypatch) -> None:
-    import cdprfollow.plants.mujoco as module
+    import cdprfollow.sim.plants.mujoco as module
     from cdprfollow.errors import CdprFollowError
 
     monkeypatch.setattr(module, "mujoco", None)
@@ -220,7 +220,7 @@ def test_without_mujoco_the_plant_says_what_to_install(monkeypatch) -> None:
 
 
 def test_tilted_planes_and_height_maps_become_mujoco_geometry(setup) -> None:
-    from cdprfollow.surfaces import HeightMap, Plane
+    from cdprfollow.sim.surfaces import HeightMap, Plane
 
     _, robot, pose, tensions = setup
     x = np.linspace(-0.5, 1.7, 45)
@@ -239,7 +239,7 @@ def test_tilted_planes_and_height_maps_become_mujoco_geometry(setup) -> None:
 
 def test_beams_on_the_mujoco_geometry_read_what_the_analytic_surface_gives() -> None:
     """plant.sensor_geometry = mujoco: the same beam model, rays cast by MuJoCo."""
-    from cdprfollow.plants.mujoco import MujocoGeometry
+    from cdprfollow.sim.plants.mujoco import MujocoGeometry
 
     s = load_scenario("acrobot", ["plant.model=mujoco", "plant.sensor_geometry=mujoco"])
     exp = build_experiment(s)

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from cdprfollow.errors import InfeasibleError, ModelError
-from cdprfollow.experiment import build_experiment, nominal_robot
-from cdprfollow.log import PHASES
-from cdprfollow.preflight import check_line, line_waypoints, require_line
-from cdprfollow.scenario import load_scenario
-from cdprfollow.simulation import simulate
+from cdprfollow.study.experiment import build_experiment, nominal_robot
+from cdprfollow.study.log import PHASES
+from cdprfollow.control.preflight import check_line, line_waypoints, require_line
+from cdprfollow.study.scenario import load_scenario
+from cdprfollow.sim.world import simulate
 
 LEVEL = np.diag([1.0, -1.0, -1.0])
 START = np.array([0.6, 0.35, 0.2])
@@ -93,8 +93,8 @@ def test_vertex_enumeration_equals_the_lp(robot, seed: int) -> None:
     poses of the workspace, and tensions that balance the weight within the margin."""
     from scipy.optimize import linprog
 
-    from cdprfollow import spatial
-    from cdprfollow.cdpr import vertex_tension_margin
+    from cdprfollow.model import spatial
+    from cdprfollow.model.cdpr import vertex_tension_margin
 
     rng = np.random.default_rng(seed)
     for _ in range(20):

@@ -10,9 +10,9 @@ import pytest
 cv2 = pytest.importorskip("cv2")
 
 from cdprfollow.errors import ModelError  # noqa: E402
-from cdprfollow.sensors.camera import CameraSpec, TagSpec, look_at  # noqa: E402
-from cdprfollow.sensors.rendered import RenderedCamera, RenderSpec, tag_bitmap  # noqa: E402
-from cdprfollow.spatial import make_pose, rotation_about, se3_inv, so3_log  # noqa: E402
+from cdprfollow.sim.sensors.camera import CameraSpec, TagSpec, look_at  # noqa: E402
+from cdprfollow.sim.sensors.rendered import RenderedCamera, RenderSpec, tag_bitmap  # noqa: E402
+from cdprfollow.model.spatial import make_pose, rotation_about, se3_inv, so3_log  # noqa: E402
 
 CAMERA = look_at([0.0, -1.2, 0.6], [0.0, 0.0, 0.0])
 REFERENCE = make_pose(translation=[-0.25, -0.1, 0.0])  # on the floor, facing up
@@ -119,8 +119,8 @@ def test_output_matches_the_statistical_camera_type() -> None:
 def test_closed_loop_with_the_rendered_camera() -> None:
     """The experiment runs on rendered frames and reaches the sensing floor (the true-error
     checks of the statistical camera; the accuracy ratio is reported, not gated)."""
-    from cdprfollow.experiment import run_experiment
-    from cdprfollow.scenario import load_scenario
+    from cdprfollow.study.experiment import run_experiment
+    from cdprfollow.study.scenario import load_scenario
 
     m = run_experiment(load_scenario("acrobot", ["camera.model=rendered"])).metrics
     assert m["completed"]
@@ -175,9 +175,9 @@ def test_both_models_agree_per_axis_on_the_default_scene() -> None:
     (the paper's "worse along the optical axis"). 40 draws: an RMS is known to ±11 %. No
     draw picks IPPE's wrong solution for the platform tag (≈ 90° off, ≥ 100 mm through the
     mounting's lever arm), though its reprojection error is often the lower one."""
-    from cdprfollow.experiment import build_camera, build_experiment, mp_tag_mounting
-    from cdprfollow.scenario import load_scenario
-    from cdprfollow.trajectory import target_pose_from_tag
+    from cdprfollow.study.experiment import build_camera, build_experiment, mp_tag_mounting
+    from cdprfollow.study.scenario import load_scenario
+    from cdprfollow.control.trajectory import target_pose_from_tag
 
     rms = {}
     for model in ("statistical", "rendered"):

@@ -10,9 +10,9 @@ import pytest
 
 from cdprfollow.cli import main
 from cdprfollow.errors import ScenarioError
-from cdprfollow.experiment import run_experiment
-from cdprfollow.replay import hold_last, parse_pose, read_log, run_replay
-from cdprfollow.scenario import load_scenario
+from cdprfollow.study.experiment import run_experiment
+from cdprfollow.study.replay import hold_last, parse_pose, read_log, run_replay
+from cdprfollow.study.scenario import load_scenario
 
 OVERRIDES = ["simulation.duration=14", "trajectory.start_time=4"]
 

@@ -14,10 +14,10 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
-from cdprfollow.experiment import run_experiment  # noqa: E402
+from cdprfollow.study.experiment import run_experiment  # noqa: E402
 from cdprfollow.ros2.domain import isolated_environment, reserve_domain  # noqa: E402
 from cdprfollow.ros2.lifecycle_client import change_state, get_state  # noqa: E402
-from cdprfollow.scenario import load_scenario  # noqa: E402
+from cdprfollow.study.scenario import load_scenario  # noqa: E402
 
 SIM_TIMEOUT = 80.0
 """Wall-clock seconds the 26 s run may take (it runs in real time)."""

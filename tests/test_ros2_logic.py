@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from cdprfollow import spatial
+from cdprfollow.model import spatial
 from cdprfollow.ros2.controller_core import ControllerCore
 from cdprfollow.ros2.conversions import (RangeStatus, TagComposer, pose_from_numbers,
                                          pose_to_numbers, range_reading, range_value)
@@ -18,7 +18,7 @@ from cdprfollow.ros2.params import (ParameterError, controller_defaults, sim_def
                                     validate_controller, validate_sim)
 from cdprfollow.ros2.sim_core import Schedule, SimCore
 from cdprfollow.ros2.watchdog import CommandWatchdog, InputMonitor, rate_limit
-from cdprfollow.scenario import load_scenario
+from cdprfollow.study.scenario import load_scenario
 
 
 @pytest.fixture(scope="module")

@@ -22,7 +22,7 @@ from cdprfollow.ros2 import messages  # noqa: E402
 from cdprfollow.ros2.controller_node import ControllerNode  # noqa: E402
 from cdprfollow.ros2.domain import isolated_environment, reserve_domain  # noqa: E402
 from cdprfollow.ros2.sim_core import SimCore  # noqa: E402
-from cdprfollow.scenario import load_scenario  # noqa: E402
+from cdprfollow.study.scenario import load_scenario  # noqa: E402
 
 @pytest.fixture
 def domain():
@@ -165,7 +165,7 @@ def test_cli_malformed_ros_args_is_one_line(domain) -> None:
 
 @pytest.mark.parametrize("kind", ["PoseStamped", "PoseWithCovarianceStamped"])
 def test_tag_messages_round_trip(kind) -> None:
-    from cdprfollow import spatial
+    from cdprfollow.model import spatial
 
     pose = spatial.make_pose(spatial.so3_exp([0.3, -0.2, 1.0]), [0.1, -0.4, 1.2])
     msg = messages.pose_message(kind, pose, 12.5, "camera")

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from cdprfollow.errors import ScenarioError
-from cdprfollow.scenario import (apply_override, builtin_names, load_scenario, scenario_reference)
+from cdprfollow.study.scenario import (apply_override, builtin_names, load_scenario, scenario_reference)
 
 
 def test_builtin_acrobot_loads_with_derived_gain() -> None:

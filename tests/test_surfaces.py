@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from scipy.optimize import brentq
 
 from cdprfollow.errors import ModelError
-from cdprfollow.surfaces import (
+from cdprfollow.sim.surfaces import (
     Composite,
     CylinderPatch,
     HeightMap,

@@ -9,7 +9,7 @@ import pytest
 
 from cdprfollow import cli
 from cdprfollow.errors import ScenarioError
-from cdprfollow.sweep import (SweepError, grid_points, load_results, parse_grid, run_sweep,
+from cdprfollow.study.sweep import (SweepError, grid_points, load_results, parse_grid, run_sweep,
                               seeds_from)
 
 SHORT = ("simulation.duration=10", "trajectory.start_time=6")
@@ -131,7 +131,7 @@ def test_sweep_on_a_dask_cluster(tmp_path) -> None:
 
 def test_unreachable_scheduler_is_one_line_error(tmp_path, capsys, monkeypatch) -> None:
     pytest.importorskip("distributed")
-    monkeypatch.setattr("cdprfollow.sweep.CONNECT_TIMEOUT", "0.5s")
+    monkeypatch.setattr("cdprfollow.study.sweep.CONNECT_TIMEOUT", "0.5s")
     code = cli.main(["sweep", "--grid", "task.gain_ratio=1", "--seeds", "1", "--out",
                      str(tmp_path / "x"), "--scheduler", "tcp://127.0.0.1:1",
                      *[a for kv in SHORT for a in ("--set", kv)]])
@@ -144,7 +144,7 @@ def test_progress_line_on_a_terminal_only(monkeypatch, capsys) -> None:
     import io
     import sys
 
-    from cdprfollow.sweep import _progress
+    from cdprfollow.study.sweep import _progress
 
     class Tty(io.StringIO):
         def isatty(self) -> bool:

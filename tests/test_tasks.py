@@ -16,9 +16,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cdprfollow import spatial as sp
+from cdprfollow.model import spatial as sp
 from cdprfollow.errors import ModelError
-from cdprfollow.tasks import DistanceTask, PoseTask, distance_interaction_matrix, estimate_plane
+from cdprfollow.control.tasks import DistanceTask, PoseTask, distance_interaction_matrix, estimate_plane
 
 H = 1e-6
 EPS = np.finfo(float).eps

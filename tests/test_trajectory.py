@@ -10,8 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cdprfollow.errors import ModelError
-from cdprfollow.spatial import is_rotation, make_pose, rotation_about
-from cdprfollow.trajectory import (
+from cdprfollow.model.spatial import is_rotation, make_pose, rotation_about
+from cdprfollow.control.trajectory import (
     StraightLineTrajectory,
     TrapezoidalProfile,
     Waypoint,

@@ -24,8 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
-from cdprfollow import experiment, robots
-from cdprfollow.compare import run_compare
+from cdprfollow.study import experiment
+
+from cdprfollow.model import robots
+from cdprfollow.study.compare import run_compare
 
 CENTRE = np.array([0.6, 0.57, 0.0])
 

@@ -23,7 +23,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from cdprfollow.sweep import load_results, read_rows  # noqa: E402
+from cdprfollow.study.sweep import load_results, read_rows  # noqa: E402
 
 LAW_STYLE = {"gpm": ("C0", "o"), "ivw": ("C3", "s"), "pbvs": ("C2", "^"),
              "gpm-full": ("C4", "D"), "gpm-classic": ("C1", "v")}

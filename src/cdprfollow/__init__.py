@@ -17,49 +17,49 @@ __version__ = "0.1.0"
 
 _EXPORTS: dict[str, str] = {
     # the controller, in your own loop
-    "SurfaceFollowingController": "controller",
-    "ControllerConfig": "controller",
-    "Measurements": "controller",
-    "ControlOutput": "controller",
+    "SurfaceFollowingController": "control.controller",
+    "ControllerConfig": "control.controller",
+    "Measurements": "control.controller",
+    "ControlOutput": "control.controller",
     # faults and safe behaviour
-    "FaultEvent": "monitoring",
-    "MonitorConfig": "monitoring",
-    "check_line": "preflight",
-    "FaultSpec": "faults",
+    "FaultEvent": "control.monitoring",
+    "MonitorConfig": "control.monitoring",
+    "check_line": "control.preflight",
+    "FaultSpec": "sim.faults",
     # the control law on your own matrices
-    "gpm_velocity": "control",
-    "classic_gpm_velocity": "control",
-    "saturate": "control",
+    "gpm_velocity": "control.laws",
+    "classic_gpm_velocity": "control.laws",
+    "saturate": "control.laws",
     # robots and surfaces
-    "Cdpr": "cdpr",
-    "acrobot": "robots",
-    "Surface": "surfaces",
-    "Plane": "surfaces",
-    "CylinderPatch": "surfaces",
-    "Composite": "surfaces",
-    "HeightMap": "surfaces",
+    "Cdpr": "model.cdpr",
+    "acrobot": "model.robots",
+    "Surface": "sim.surfaces",
+    "Plane": "sim.surfaces",
+    "CylinderPatch": "sim.surfaces",
+    "Composite": "sim.surfaces",
+    "HeightMap": "sim.surfaces",
     # scenarios, runs, the simulator
-    "Scenario": "scenario",
-    "load_scenario": "scenario",
-    "scenario_from_dict": "scenario",
-    "run_experiment": "experiment",
-    "build_experiment": "experiment",
-    "RunResult": "experiment",
-    "simulate": "simulation",
-    "World": "simulation",
-    "Rates": "simulation",
-    "RunLog": "log",
-    "read_csv_log": "log",
+    "Scenario": "study.scenario",
+    "load_scenario": "study.scenario",
+    "scenario_from_dict": "study.scenario",
+    "run_experiment": "study.experiment",
+    "build_experiment": "study.experiment",
+    "RunResult": "study.experiment",
+    "simulate": "sim.world",
+    "World": "sim.world",
+    "Rates": "sim.world",
+    "RunLog": "study.log",
+    "read_csv_log": "study.log",
     # studies
-    "run_sweep": "sweep",
-    "parse_grid": "sweep",
-    "load_results": "sweep",
-    "run_compare": "compare",
+    "run_sweep": "study.sweep",
+    "parse_grid": "study.sweep",
+    "load_results": "study.sweep",
+    "run_compare": "study.compare",
     # replay and the robotics tools
-    "run_replay": "replay",
-    "ReplayResult": "replay",
-    "write_run_mcap": "foxglove_log",
-    "LiveView": "live",
+    "run_replay": "study.replay",
+    "ReplayResult": "study.replay",
+    "write_run_mcap": "viz.foxglove_log",
+    "LiveView": "viz.live",
     # errors
     "CdprFollowError": "errors",
     "ScenarioError": "errors",
@@ -87,23 +87,23 @@ def __dir__() -> list[str]:
 
 
 if TYPE_CHECKING:  # for type checkers and IDEs: the same names, imported eagerly
-    from cdprfollow.cdpr import Cdpr
-    from cdprfollow.compare import run_compare
-    from cdprfollow.control import classic_gpm_velocity, gpm_velocity, saturate
-    from cdprfollow.controller import (ControllerConfig, ControlOutput, Measurements,
+    from cdprfollow.model.cdpr import Cdpr
+    from cdprfollow.study.compare import run_compare
+    from cdprfollow.control.laws import classic_gpm_velocity, gpm_velocity, saturate
+    from cdprfollow.control.controller import (ControllerConfig, ControlOutput, Measurements,
                                        SurfaceFollowingController)
     from cdprfollow.errors import (CdprFollowError, ConvergenceError, InfeasibleError,
                                    ModelError, RunInterrupted, ScenarioError)
-    from cdprfollow.experiment import RunResult, build_experiment, run_experiment
-    from cdprfollow.faults import FaultSpec
-    from cdprfollow.foxglove_log import write_run_mcap
-    from cdprfollow.live import LiveView
-    from cdprfollow.log import RunLog, read_csv_log
-    from cdprfollow.monitoring import FaultEvent, MonitorConfig
-    from cdprfollow.preflight import check_line
-    from cdprfollow.replay import ReplayResult, run_replay
-    from cdprfollow.robots import acrobot
-    from cdprfollow.scenario import Scenario, load_scenario, scenario_from_dict
-    from cdprfollow.simulation import Rates, World, simulate
-    from cdprfollow.surfaces import Composite, CylinderPatch, HeightMap, Plane, Surface
-    from cdprfollow.sweep import load_results, parse_grid, run_sweep
+    from cdprfollow.study.experiment import RunResult, build_experiment, run_experiment
+    from cdprfollow.sim.faults import FaultSpec
+    from cdprfollow.viz.foxglove_log import write_run_mcap
+    from cdprfollow.viz.live import LiveView
+    from cdprfollow.study.log import RunLog, read_csv_log
+    from cdprfollow.control.monitoring import FaultEvent, MonitorConfig
+    from cdprfollow.control.preflight import check_line
+    from cdprfollow.study.replay import ReplayResult, run_replay
+    from cdprfollow.model.robots import acrobot
+    from cdprfollow.study.scenario import Scenario, load_scenario, scenario_from_dict
+    from cdprfollow.sim.world import Rates, World, simulate
+    from cdprfollow.sim.surfaces import Composite, CylinderPatch, HeightMap, Plane, Surface
+    from cdprfollow.study.sweep import load_results, parse_grid, run_sweep

@@ -4,9 +4,9 @@
 writes its log, metrics, figures and report; ``cdpr-follow scenarios`` lists the built-in
 scenarios (``--doc`` prints the reference of every scenario field);
 ``cdpr-follow replay LOG --out DIR`` feeds a log's measurements through a controller
-(:mod:`cdprfollow.replay`); ``cdpr-follow compare`` runs several fusion laws on the same seeds
-(:mod:`cdprfollow.compare`); ``cdpr-follow sweep`` runs a Monte Carlo grid, locally or on a
-Dask cluster, resumable (:mod:`cdprfollow.sweep`).
+(:mod:`cdprfollow.study.replay`); ``cdpr-follow compare`` runs several fusion laws on the same seeds
+(:mod:`cdprfollow.study.compare`); ``cdpr-follow sweep`` runs a Monte Carlo grid, locally or on a
+Dask cluster, resumable (:mod:`cdprfollow.study.sweep`).
 """
 
 from __future__ import annotations
@@ -23,22 +23,22 @@ EXIT_USAGE = 2
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from cdprfollow.experiment import prepare_out_dir, run_experiment
-    from cdprfollow.report import outcome_checks
-    from cdprfollow.scenario import load_scenario
+    from cdprfollow.study.experiment import prepare_out_dir, run_experiment
+    from cdprfollow.study.report import outcome_checks
+    from cdprfollow.study.scenario import load_scenario
 
     scenario = load_scenario(args.scenario, args.set or (), seed=args.seed)
     out = Path(args.out)
     prepare_out_dir(out, args.force)  # before anything runs
     video = None
     if getattr(args, "video", None) is not None:
-        from cdprfollow.video import check_path, select_gl
+        from cdprfollow.viz.video import check_path, select_gl
 
         video = check_path(out / args.video)  # an absolute FILE stays as given
         print(f"video: rendering with MUJOCO_GL={select_gl()}")  # before mujoco is imported
     live = None
     if getattr(args, "live", False):
-        from cdprfollow.live import LiveView
+        from cdprfollow.viz.live import LiveView
 
         live = LiveView(port=args.live_port, speed=args.live_speed)
         print(f"live: Foxglove WebSocket on {live.start()} (Foxglove: Open connection → "
@@ -86,18 +86,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"report: {out / 'report.html'}  (also {out / 'report.md'})")
     else:
         print(f"metrics: {out / 'metrics.json'}")
-    from cdprfollow.foxglove_log import mcap_note
+    from cdprfollow.viz.foxglove_log import mcap_note
 
     print(mcap_note(out))
     if video is not None:
-        from cdprfollow.video import render_run
+        from cdprfollow.viz.video import render_run
 
         print(f"video: {render_run(result, video)}")
     return 0
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    from cdprfollow.replay import parse_pose, run_replay
+    from cdprfollow.study.replay import parse_pose, run_replay
 
     tags = {}
     if args.start_tag is not None:
@@ -127,7 +127,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:
-    from cdprfollow.scenario import builtin_names, load_scenario, scenario_reference
+    from cdprfollow.study.scenario import builtin_names, load_scenario, scenario_reference
 
     if args.doc:
         print(scenario_reference())
@@ -139,10 +139,10 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
 
 
 def _cmd_camera_accuracy(args: argparse.Namespace) -> int:
-    from cdprfollow.camera_accuracy import measure, write
+    from cdprfollow.study.camera_accuracy import measure, write
     from cdprfollow.errors import ScenarioError
-    from cdprfollow.experiment import build_experiment
-    from cdprfollow.scenario import load_scenario
+    from cdprfollow.study.experiment import build_experiment
+    from cdprfollow.study.scenario import load_scenario
 
     scenario = load_scenario(args.scenario, args.set or ())
     spec = build_experiment(scenario).world.camera.spec  # the scenario's camera (intrinsics)
@@ -152,7 +152,7 @@ def _cmd_camera_accuracy(args: argparse.Namespace) -> int:
     except ValueError:
         raise ScenarioError("--distances and --angles take comma-separated numbers, e.g. "
                             "--distances 1.0,1.25,1.5") from None
-    from cdprfollow.sensors.camera import look_at
+    from cdprfollow.sim.sensors.camera import look_at
 
     spec = type(spec)(**{**spec.__dict__, "pose": look_at([0.0, 0.0, 0.0], [0.0, 1.0, 0.0])})
     rows = []
@@ -172,8 +172,8 @@ def _cmd_camera_accuracy(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from cdprfollow.compare import parse_laws, run_compare
-    from cdprfollow.sweep import seeds_from
+    from cdprfollow.study.compare import parse_laws, run_compare
+    from cdprfollow.study.sweep import seeds_from
 
     laws = parse_laws(args.laws)
     seeds = seeds_from(args.seeds, args.first_seed)
@@ -193,7 +193,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from cdprfollow.sweep import parse_grid, run_sweep, seeds_from
+    from cdprfollow.study.sweep import parse_grid, run_sweep, seeds_from
 
     grid = parse_grid(args.grid or [])
     seeds = seeds_from(args.seeds, args.first_seed)

@@ -3,12 +3,12 @@
 Two nodes behind the same topics:
 
 * the **controller node** (:mod:`cdprfollow.ros2.controller_node`): a managed (lifecycle)
-  node that runs :class:`~cdprfollow.controller.SurfaceFollowingController` on
+  node that runs :class:`~cdprfollow.control.controller.SurfaceFollowingController` on
   ``sensor_msgs/Range`` distances and AprilTag poses in the camera frame, and publishes the
   cable velocities as ``std_msgs/Float64MultiArray`` for a ros2_control
   ``JointGroupVelocityController``, behind a watchdog;
 * the **simulated robot node** (:mod:`cdprfollow.ros2.sim_node`): the simulator of
-  :mod:`cdprfollow.experiment` publishing those inputs and taking the commands.
+  :mod:`cdprfollow.study.experiment` publishing those inputs and taking the commands.
 
 The ROS-free logic (parameters, REP 117 ranges, tag composition, watchdog, latency
 statistics, the controller and simulator cores) lives in modules that never import

@@ -177,7 +177,7 @@ def main(argv: list[str]) -> int:
         return EXIT_USAGE
     if args.node == "lifecycle":
         return run_lifecycle(args.target, args.transitions, args.timeout, ros_args)
-    from cdprfollow.scenario import load_scenario
+    from cdprfollow.study.scenario import load_scenario
 
     scenario = load_scenario(args.scenario, args.set or (), seed=getattr(args, "seed", None))
     if args.node == "controller":

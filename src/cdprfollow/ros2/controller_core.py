@@ -1,7 +1,7 @@
 """The controller node's logic without ROS: messages in (as numbers), command out.
 
 :class:`ControllerCore` holds the latest value of every input, composes the tag poses into
-F_w, runs :class:`~cdprfollow.controller.SurfaceFollowingController` (the same code as the
+F_w, runs :class:`~cdprfollow.control.controller.SurfaceFollowingController` (the same code as the
 simulator's loop) at each control tick and passes its command through the
 :class:`~cdprfollow.ros2.watchdog.CommandWatchdog`. The node
 (:mod:`cdprfollow.ros2.controller_node`) only moves messages in and out and logs the events
@@ -16,7 +16,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from cdprfollow.controller import ControlOutput, Measurements, SurfaceFollowingController
+from cdprfollow.control.controller import ControlOutput, Measurements, SurfaceFollowingController
 from cdprfollow.ros2.conversions import RangeStatus, TagComposer, range_reading
 from cdprfollow.ros2.latency import LatencyRecorder
 from cdprfollow.ros2.params import ControllerParams
@@ -40,12 +40,12 @@ class ControllerCore:
 
     Args:
         scenario: the scenario whose nominal robot, sensor layout and controller
-            configuration are used (:func:`cdprfollow.experiment.build_experiment`'s belief).
+            configuration are used (:func:`cdprfollow.study.experiment.build_experiment`'s belief).
         params: the node's validated parameters.
     """
 
     def __init__(self, scenario: Any, params: ControllerParams) -> None:
-        from cdprfollow.experiment import controller_config, nominal_robot
+        from cdprfollow.study.experiment import controller_config, nominal_robot
 
         self.params = params
         period = 1.0 / params.control_rate

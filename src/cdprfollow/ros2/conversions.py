@@ -13,7 +13,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from cdprfollow import spatial
+from cdprfollow.model import spatial
 
 
 class RangeStatus(Enum):

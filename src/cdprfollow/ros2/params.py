@@ -19,7 +19,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from cdprfollow import spatial
+from cdprfollow.model import spatial
 from cdprfollow.errors import CdprFollowError
 
 TAG_NAMES = ("reference", "mp", "start", "target")
@@ -141,7 +141,7 @@ def _common_defaults(n_sensors: int, n_cables: int) -> dict[str, Any]:
 
 def controller_defaults(scenario: Any) -> dict[str, Any]:
     """Default values of :data:`CONTROLLER_PARAMETERS` for a scenario."""
-    from cdprfollow.experiment import build_surface, mp_tag_mounting, tag_pose_on_surface
+    from cdprfollow.study.experiment import build_surface, mp_tag_mounting, tag_pose_on_surface
 
     s = scenario
     reference = tag_pose_on_surface(build_surface(s), s.tags.reference.xy,

@@ -1,13 +1,13 @@
 """The simulated robot node's logic without ROS: the simulator, sampled at its rates.
 
-:class:`SimCore` wraps the world of :func:`cdprfollow.experiment.build_experiment` (the same
+:class:`SimCore` wraps the world of :func:`cdprfollow.study.experiment.build_experiment` (the same
 plant, surface, distance sensors with their drawn offsets and camera with its drawn biases
 as an in-process run) and steps it by the latest command. :meth:`SimCore.poll` returns what
 is due for publication — distance readings (REP 117 values), the camera's tag poses *in the
 camera frame* (reference tag included), winch lengths and tensions — each with its sample
-time and after its latency, and records the run log (:class:`~cdprfollow.log.RunLog`) at
+time and after its latency, and records the run log (:class:`~cdprfollow.study.log.RunLog`) at
 the control period from the controller's status, so :meth:`SimCore.finish` computes the same
-metrics and outcome checks as :func:`cdprfollow.experiment.run_experiment`.
+metrics and outcome checks as :func:`cdprfollow.study.experiment.run_experiment`.
 """
 
 from __future__ import annotations
@@ -19,13 +19,13 @@ from typing import Any, Callable
 
 import numpy as np
 
-from cdprfollow.controller import ControlOutput, Measurements
-from cdprfollow.experiment import build_experiment, run_metrics, tag_pose_on_surface
-from cdprfollow.files import write_json_atomic
-from cdprfollow.log import PHASES, RunLog
+from cdprfollow.control.controller import ControlOutput, Measurements
+from cdprfollow.study.experiment import build_experiment, run_metrics, tag_pose_on_surface
+from cdprfollow.study.files import write_json_atomic
+from cdprfollow.study.log import PHASES, RunLog
 from cdprfollow.ros2.conversions import TagComposer, range_value
-from cdprfollow.simulation import world_tag_poses
-from cdprfollow.trajectory import Waypoint
+from cdprfollow.sim.world import world_tag_poses
+from cdprfollow.control.trajectory import Waypoint
 
 
 @dataclass
@@ -76,7 +76,7 @@ class SimCore:
     """The simulator behind the ROS topics.
 
     Args:
-        scenario: the scenario (as :func:`cdprfollow.experiment.build_experiment`).
+        scenario: the scenario (as :func:`cdprfollow.study.experiment.build_experiment`).
         joint_state_period: period of the winch length/tension samples (s).
         log_path: CSV file of the run log (None: in memory).
     """

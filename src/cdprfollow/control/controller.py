@@ -1,0 +1,694 @@
+"""The surface-following controller: measurements in, cable velocities out.
+
+This is the part a user drops into their own loop. It knows the *nominal* robot model and
+receives only measurement values (distances, camera tag poses, optionally winch tensions) —
+never the plant's state (DESIGN.md §4). As in the paper, the cable directions in A and ʷR_p
+in L2 come from the camera's pose estimate of the platform.
+
+Per tick (:meth:`SurfaceFollowingController.update`):
+
+1. ʷT̂_p from the platform tag: ʷT̂_tag · (ᵖT_tag)⁻¹ with the nominal mounting;
+2. Â = A(ʷT̂_p) (eq. 14) and its truncated pseudo-inverse;
+3. the main task (eq. 12, 16): e1 = s − s*, J1 = L1 Â⁺ (constant eq. 4, or the full
+   sign-corrected form with normals estimated from the distances);
+4. the secondary task (eq. 17, 19): e2 = s_v − s_v*(t) against the current waypoint,
+   J2 = ᵖL2 Â⁺ with ᵖL2 = blockdiag(ʷR̂_p, L_θu);
+5. the fusion law: eq. (23)/(24), or the classic gradient projection; with measured
+   tensions, a third-priority task regulating the internal tensions (ker Âᵀ) through the
+   recursive stack of tasks;
+6. saturation of the cable velocities and of their rate of change.
+
+Around the law, the controller watches its inputs (:mod:`cdprfollow.control.monitoring`): distance
+readings are accepted or rejected (no echo, spike, stuck, inconsistent) and a sensor is used
+only while its last accepted reading is fresh; the platform-tag estimate is held for at most
+``monitor.max_camera_age``. With one sensor lost the path pauses, the distance is kept on the
+remaining sensors and the orientation is held (phase ``"degraded"``); with fewer than two
+sensors, a stale camera, a refused pre-flight or a numerical failure the command is braked to
+zero within the acceleration limit (phase ``"fault"``). A path interrupted this way is planned
+again from where the platform is when the inputs come back. Every such decision is a
+:class:`~cdprfollow.control.monitoring.FaultEvent` (``ControlOutput.events``, :attr:`events`).
+See docs/faults.md.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Literal, Mapping
+
+import numpy as np
+from scipy.linalg.lapack import dgelss as _dgelss
+from scipy.linalg.lapack import dgesvd as _dgesvd
+
+from cdprfollow.control import baselines
+
+from cdprfollow.control import laws as control
+
+from cdprfollow.model import spatial
+from cdprfollow.model.cdpr import Cdpr
+from cdprfollow.errors import (CdprFollowError, ConvergenceError, ModelError,
+                               require_finite_fields)
+from cdprfollow.control.monitoring import DistanceMonitor, FaultEvent, HeldInput, MonitorConfig
+from cdprfollow.control.preflight import PreflightResult, check_line
+from cdprfollow.control.tasks import DistanceTask, PoseTask
+from cdprfollow.control.trajectory import StraightLineTrajectory, Waypoint, target_pose_from_tag
+
+Phase = Literal["waiting", "hold", "path", "arrived", "degraded", "fault"]
+
+LAWS = ("gpm", "gpm-classic", "pbvs", "ivw", "gpm-full")
+"""The fusion laws :class:`ControllerConfig` accepts (``ControllerConfig.law``)."""
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Gains, limits and planning parameters of :class:`SurfaceFollowingController`.
+
+    Attributes:
+        desired_distance: s* (m), eq. (12).
+        lambda1: λ1 (1/s), gain of the main task, eq. (23).
+        gain_ratio: r_λ = λ2/λ1, eq. (23).
+        law: ``"gpm"`` (eq. 24), ``"gpm-classic"`` (gradient projection baseline),
+            ``"pbvs"`` (the camera alone), ``"ivw"`` (feature-level inverse-variance
+            weighting, eq. 10–11) or ``"gpm-full"`` (eq. 24 with the full distance
+            interaction matrix of the running beam model, whatever ``interaction`` says);
+            the baselines are in :mod:`cdprfollow.control.baselines`.
+        interaction: ``"constant"`` (eq. 4) or ``"full"`` (normals estimated online).
+        beam: sensor beam model the full interaction matrix differentiates: ``"ray"``
+            (laser) or ``"normal"`` (ultrasonic cone, nearest echo).
+        feedforward: add the waypoint velocity to task 2 (removes the v/λ2 lag).
+        rtol: relative singular-value threshold of every pseudo-inverse.
+        max_cable_velocity: saturation of |l̇_i| (m/s), uniform scaling.
+        max_cable_acceleration: limit on |Δl̇_i|/dt (m/s²), uniform scaling.
+        period: control period (s), used by the acceleration limit.
+        v_max: cruise speed of the path (m/s).
+        a_max: acceleration of the path (m/s²).
+        waypoint_period: waypoint spacing in time (s).
+        path_start_time: when the path starts (s); before it the platform holds above the
+            start tag.
+        tension_task: regulate the internal tensions from measured tensions (3rd priority).
+        tension_gain: λ3 (1/s).
+        tension_update_period: how often (s) the tension task's cable model (forward
+            kinematics of the winch lengths) is refreshed.
+        tension_target_period: how often (s) the target tension distribution (an LP) is
+            recomputed.
+        arrival_tolerance: distance (m) of the camera-estimated position to the goal below
+            which the controller reports "arrived" once the path has ended.
+        monitor: thresholds of the input checks and of the input ages.
+        preflight: check the planned line for tension feasibility before moving
+            (:mod:`cdprfollow.control.preflight`); an infeasible line is refused (phase ``"fault"``).
+        preflight_position_margin: the line is also checked displaced by ± this (m) along
+            each axis: the camera's position error.
+        preflight_spacing: largest distance between checked waypoints (m).
+        tension_margin: required margin to the tension limits in the pre-flight check (N).
+        slack_tension: a measured tension below this (N) is a slack cable; the path pauses.
+        start_tolerance: the path starts only when every distance error is within this (m):
+            the platform has settled at s* (the start is consistent with the measurements).
+        start_timeout: how long (s) after ``path_start_time`` an inconsistent start is
+            waited for before the path is refused.
+    """
+
+    desired_distance: float = 0.2
+    lambda1: float = float(np.log(50.0) / 3.4)
+    gain_ratio: float = 1.0
+    law: Literal["gpm", "gpm-classic", "pbvs", "ivw", "gpm-full"] = "gpm"
+    interaction: Literal["constant", "full"] = "constant"
+    beam: Literal["ray", "normal"] = "normal"
+    feedforward: bool = True
+    rtol: float = control.DEFAULT_RTOL
+    max_cable_velocity: float = 0.1
+    max_cable_acceleration: float = 0.5
+    period: float = 0.1
+    v_max: float = 0.04
+    a_max: float = 0.04
+    waypoint_period: float = 0.1
+    path_start_time: float = 8.0
+    tension_task: bool = True
+    tension_gain: float = 2.0
+    tension_update_period: float = 0.5
+    tension_target_period: float = 2.0
+    arrival_tolerance: float = 0.01
+    monitor: MonitorConfig = field(default_factory=MonitorConfig)
+    preflight: bool = True
+    preflight_position_margin: float = 0.05
+    preflight_spacing: float = 0.1
+    tension_margin: float = 2.0
+    slack_tension: float = 0.5
+    start_tolerance: float = 0.02
+    start_timeout: float = 10.0
+
+    def __post_init__(self) -> None:
+        require_finite_fields(self, (
+            "desired_distance", "lambda1", "gain_ratio", "rtol", "max_cable_velocity",
+            "max_cable_acceleration", "period", "v_max", "a_max", "waypoint_period",
+            "tension_gain", "preflight_spacing", "start_tolerance", "start_timeout"),
+            positive=True)
+        require_finite_fields(self, ("preflight_position_margin", "tension_margin",
+                                     "slack_tension"), positive=False)
+        if self.law not in LAWS:
+            raise ModelError(f"ControllerConfig.law: expected one of "
+                             f"{', '.join(repr(x) for x in LAWS)}, got {self.law!r}")
+
+
+@dataclass(frozen=True)
+class Measurements:
+    """What the controller receives at one tick (the latest value of each input).
+
+    Attributes:
+        time: controller clock (s).
+        distances: latest distance readings (m), shape (n,); NaN where a sensor has no reading.
+        tags: latest camera estimates ʷT̂_tag of the tags in view, by name (``"mp"``,
+            ``"start"``, ``"target"``); a tag not in view is absent.
+        tensions: measured cable tensions (N), shape (m,), or None without tension sensing.
+        cable_lengths: winch encoder readings (unstretched cable lengths, m), shape (m,), or
+            None; used only by the tension task's cable model.
+        distance_stamps: when each distance was measured (s, controller clock), shape (n,);
+            None: now. A stamp not newer than the previous one means "no new sample"; the
+            stuck-sensor check needs stamps.
+        tag_stamps: when each tag pose was measured (s), by name; a tag missing here: now.
+    """
+
+    time: float
+    distances: np.ndarray
+    tags: Mapping[str, np.ndarray] = field(default_factory=dict)
+    tensions: np.ndarray | None = None
+    cable_lengths: np.ndarray | None = None
+    distance_stamps: np.ndarray | None = None
+    tag_stamps: Mapping[str, float] | None = None
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """One tick's command and the quantities behind it (for logs and figures).
+
+    Attributes:
+        cable_velocity: the command l̇ (m/s), shape (m,); always finite.
+        phase: ``waiting``, ``hold``, ``path``, ``arrived``, ``degraded`` or ``fault``.
+        e1: distance errors (m), NaN for a sensor not in use.
+        e2: pose error (m, rad).
+        waypoint: the current waypoint, if any.
+        platform_pose: ʷT̂_p from the camera, if any.
+        saturation: uniform scale applied by the velocity saturation (1: none).
+        e3: internal-tension error (N), when the tension task runs.
+        rate_limited: the acceleration limit scaled this command.
+        sensors_in_use: mask of the distance sensors the law used.
+        camera_age: age of the platform-tag estimate (s).
+        events: the fault events of this tick.
+    """
+
+    cable_velocity: np.ndarray
+    phase: Phase
+    e1: np.ndarray
+    e2: np.ndarray
+    waypoint: Waypoint | None
+    platform_pose: np.ndarray | None
+    saturation: float
+    e3: np.ndarray | None = None
+    rate_limited: bool = False
+    sensors_in_use: np.ndarray | None = None
+    camera_age: float = math.inf
+    events: tuple[FaultEvent, ...] = ()
+
+
+def _cables(mask: np.ndarray) -> str:
+    """1-based cable indices of a mask, as ``"2, 7"``."""
+    return ", ".join(str(i + 1) for i in np.flatnonzero(mask))
+
+
+class SurfaceFollowingController:
+    """The paper's controller (Fig. 3): GPM fusion of distance sensors and a camera.
+
+    Args:
+        robot: the nominal robot model (geometry as designed, not as built).
+        sensor_positions: O_pS_i (m), shape (n, 3), in F_p.
+        mp_tag_mounting: nominal ᵖT_tag of the platform tag (4×4).
+        config: gains and limits.
+    """
+
+    def __init__(self, robot: Cdpr, sensor_positions: np.ndarray, mp_tag_mounting: np.ndarray,
+                 config: ControllerConfig | None = None) -> None:
+        self.robot = robot
+        self.config = config if config is not None else ControllerConfig()
+        self.sensor_positions = np.array(sensor_positions, dtype=float)
+        self.distance_task = DistanceTask(self.sensor_positions, self.config.desired_distance,
+                                          model=self.config.interaction, beam=self.config.beam)
+        self.pose_task = PoseTask()
+        self._l1_constant = DistanceTask(self.sensor_positions, self.config.desired_distance,
+                                         model="constant").interaction_matrix()
+        # ivw: constant weights from the nominal layout and the documented sensor variances
+        self._ivw_weights = baselines.ivw_weights(
+            baselines.distance_feature_variances(self.sensor_positions),
+            baselines.camera_feature_variances())
+        self._tag_mounting_inv = spatial.se3_inv(np.asarray(mp_tag_mounting, dtype=float))
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every held measurement, the plan, the events and the previous command."""
+        m = self.robot.exit_points.shape[0]
+        self._previous = np.zeros(m)
+        self.monitor = DistanceMonitor(self.sensor_positions, self.config.monitor)
+        self._tags: dict[str, HeldInput] = {}
+        self._tension_target: np.ndarray | None = None
+        self._tension_target_time = -np.inf
+        self._tension_model: tuple[np.ndarray, np.ndarray] | None = None
+        self._tension_model_time = -np.inf
+        self._fk_pose: np.ndarray | None = None
+        self._hold_pose: np.ndarray | None = None
+        self._goal_pose: np.ndarray | None = None
+        self._degraded_pose: np.ndarray | None = None
+        self._last_pose: np.ndarray | None = None
+        self._interrupted = False
+        self._refused: str | None = None
+        self._conditions: set[str] = set()
+        self._tick_events: list[FaultEvent] = []
+        self.events: list[FaultEvent] = []
+        """Every fault event since the last reset, in order."""
+        self.preflight_result: PreflightResult | None = None
+        """The last pre-flight check of a planned line, if any."""
+        self.trajectory: StraightLineTrajectory | None = None
+
+    # -- events --------------------------------------------------------------------------------
+
+    def _event(self, t: float, source: str, kind: str, message: str) -> None:
+        event = FaultEvent(t, source, kind, message)
+        self._tick_events.append(event)
+        self.events.append(event)
+
+    def _condition(self, t: float, key: str, active: bool, source: str, kind: str,
+                   message: str | Callable[[], str], cleared_kind: str | None = None,
+                   cleared_message: str = "") -> None:
+        """Edge-triggered event: one when ``key`` becomes active, one when it clears.
+
+        ``message`` may be a callable, formatted only when the event fires (this runs at
+        every tick).
+        """
+        if active and key not in self._conditions:
+            self._conditions.add(key)
+            self._event(t, source, kind, message() if callable(message) else message)
+        elif not active and key in self._conditions:
+            self._conditions.discard(key)
+            if cleared_kind is not None:
+                self._event(t, source, cleared_kind, cleared_message)
+
+    # -- measurements --------------------------------------------------------------------------
+
+    def platform_pose_from_tag(self, tag_pose: np.ndarray) -> np.ndarray:
+        """ʷT̂_p from the platform tag's estimate, through the nominal mounting."""
+        return np.asarray(tag_pose, dtype=float) @ self._tag_mounting_inv
+
+    def _ingest(self, t: float, meas: Measurements) -> tuple[np.ndarray, np.ndarray]:
+        """Pass the distances through the monitor and hold the tag poses with their stamps."""
+        n = self.sensor_positions.shape[0]
+        d = np.asarray(meas.distances, dtype=float)
+        if d.shape != (n,):
+            raise ModelError(f"Measurements.distances: expected shape {(n,)}, got {d.shape}")
+        if meas.distance_stamps is None:
+            stamps = np.full(n, t)
+            check_stuck = False
+        else:
+            stamps = np.asarray(meas.distance_stamps, dtype=float)
+            if stamps.shape != (n,):
+                raise ModelError(f"Measurements.distance_stamps: expected shape {(n,)}, "
+                                 f"got {stamps.shape}")
+            stamps = np.where(np.isfinite(stamps) & (stamps <= t + 1e-9), stamps, -np.inf)
+            check_stuck = True
+        values, usable, events = self.monitor.update(t, d, stamps, check_stuck=check_stuck)
+        self._tick_events.extend(events)
+        self.events.extend(events)
+        tag_stamps = meas.tag_stamps or {}
+        max_age = self.config.monitor.max_camera_age
+        for name, pose in meas.tags.items():
+            pose = np.asarray(pose, dtype=float)
+            stamp = float(tag_stamps.get(name, t))
+            if pose.shape != (4, 4) or not np.isfinite(pose).all() or not math.isfinite(stamp):
+                self._condition(t, f"bad {name}", True, f"camera {name}", "bad_input",
+                                f"camera {name}: a pose with NaN/inf or of the wrong shape "
+                                f"was ignored")
+                continue
+            self._conditions.discard(f"bad {name}")
+            held = self._tags.setdefault(name, HeldInput())
+            late = t - stamp > max_age
+            self._condition(t, f"late {name}", late, f"camera {name}", "late",
+                            lambda name=name, age=t - stamp:
+                                f"camera {name}: a frame {age:.2f} s old arrived (more than "
+                                f"{max_age:g} s); ignored")
+            if not late:
+                held.offer(pose, stamp)
+        return values, usable
+
+    def _held_tags(self) -> dict[str, np.ndarray]:
+        return {name: h.value for name, h in self._tags.items() if h.value is not None}
+
+    # -- planning ------------------------------------------------------------------------------
+
+    def _plan(self, t: float, platform_pose: np.ndarray, tags: Mapping[str, np.ndarray],
+              e1: np.ndarray) -> None:
+        """Hold above the start tag, then plan the path once the target tag has been seen.
+
+        The hold position is s* above the start tag (the platform's own position when the
+        start tag is not in view); its orientation is the target's once the target has been
+        seen, the start tag's before. The path starts at ``path_start_time`` or at the first
+        sight of the target after it, from the platform's measured position, once the start
+        is consistent with the measurements (every distance error within ``start_tolerance``:
+        the platform has settled at s*; not checked for ``pbvs``, which ignores the distances)
+        and the pre-flight check accepts the line. A path interrupted by a fault is planned
+        again from where the platform is.
+        """
+        cfg = self.config
+        if self._goal_pose is None and "target" in tags:
+            self._goal_pose = target_pose_from_tag(tags["target"], cfg.desired_distance)
+            if self._hold_pose is not None:  # turn towards the target's yaw while holding
+                self._hold_pose = spatial.make_pose(self._goal_pose[:3, :3],
+                                                    self._hold_pose[:3, 3])
+        if self._hold_pose is None:
+            start_tag = tags.get("start")
+            if start_tag is not None:
+                above = target_pose_from_tag(start_tag, cfg.desired_distance)
+            elif self._goal_pose is not None:
+                above = spatial.make_pose(self._goal_pose[:3, :3], platform_pose[:3, 3])
+            else:
+                return
+            rotation = self._goal_pose[:3, :3] if self._goal_pose is not None else above[:3, :3]
+            self._hold_pose = spatial.make_pose(rotation, above[:3, 3])
+        if (self.trajectory is not None or self._goal_pose is None
+                or t < cfg.path_start_time):
+            return
+        position = platform_pose[:3, 3]
+        if not self._interrupted and cfg.law != "pbvs":  # pbvs does not regulate the distance
+            worst = float(np.nanmax(np.abs(e1)))
+            consistent = worst <= cfg.start_tolerance
+            self._condition(t, "start", not consistent, "path", "start_delayed",
+                            lambda: f"path: start delayed, the platform is not settled at s* "
+                                    f"(distance error {1e3 * worst:.1f} mm; tolerance "
+                                    f"{1e3 * cfg.start_tolerance:.0f} mm)")
+            if not consistent:
+                if t - cfg.path_start_time > cfg.start_timeout:
+                    self._refuse(t, f"path: the start is not consistent with the measurements "
+                                    f"after {cfg.start_timeout:g} s (distance error "
+                                    f"{1e3 * worst:.1f} mm)")
+                return
+        if cfg.preflight:
+            self.preflight_result = check_line(
+                self.robot, position, self._goal_pose[:3, 3], self._goal_pose[:3, :3],
+                tension_margin=cfg.tension_margin,
+                position_margin=cfg.preflight_position_margin, spacing=cfg.preflight_spacing)
+            if not self.preflight_result.feasible:
+                self._refuse(t, f"pre-flight refused the path: {self.preflight_result.message}")
+                return
+        if self._interrupted:
+            self._event(t, "path", "resumed", f"path: resumed, planned again from "
+                        f"({position[0]:.3f}, {position[1]:.3f}, {position[2]:.3f}) m")
+            self._interrupted = False
+        self.trajectory = StraightLineTrajectory(
+            position, self._goal_pose[:3, 3], self._goal_pose[:3, :3],
+            cfg.v_max, cfg.a_max, start_time=t, waypoint_period=cfg.waypoint_period)
+
+    def _refuse(self, t: float, message: str) -> None:
+        self._refused = message
+        self._event(t, "preflight", "preflight", message)
+
+    def _interrupt(self, t: float) -> None:
+        """Stop following the path and hold the last pose estimate; the path is planned again
+        from where the platform is when the inputs come back."""
+        if self.trajectory is not None:
+            self.trajectory = None
+            self._interrupted = True
+            self._degraded_pose = self._last_pose
+
+    def _waypoint(self, t: float) -> tuple[Waypoint, Phase]:
+        if self.trajectory is not None:
+            wp = self.trajectory.waypoint(t)
+            return wp, ("path" if t < self.trajectory.end_time else "arrived")
+        hold = self._degraded_pose if self._interrupted else self._hold_pose
+        assert hold is not None
+        wp = Waypoint(time=t, position=hold[:3, 3].copy(), rotation=hold[:3, :3].copy(),
+                      velocity=np.zeros(3))
+        return wp, "hold"
+
+    # -- the law -------------------------------------------------------------------------------
+
+    def update(self, measurements: Measurements) -> ControlOutput:
+        """Compute the cable velocities (m/s) for one control tick.
+
+        Until the first readings of every distance sensor and a platform pose have arrived,
+        the command is zero (phase ``"waiting"``). Inputs are checked first (see the module
+        docstring); NaN or inf never reaches the cable command: a failure of the law, a stale
+        camera or too few sensors bring the command to zero within the acceleration limit
+        (phase ``"fault"``).
+
+        Raises:
+            ModelError: ``distances`` or ``distance_stamps`` of the wrong shape (a wiring
+                error, not a fault of the robot).
+        """
+        self._tick_events = []
+        m = self.robot.exit_points.shape[0]
+        n = self.sensor_positions.shape[0]
+        t = float(measurements.time)
+        if not math.isfinite(t):
+            self._event(t, "law", "bad_input", f"Measurements.time is {t!r}; command braked")
+            return self._finish(np.zeros(m), "fault", np.full(n, np.nan), np.full(6, np.nan),
+                                None, None)
+        values, usable = self._ingest(t, measurements)
+        try:
+            out = self._update(t, values, usable, measurements)
+            self._conditions.discard("law")
+            return out
+        except CdprFollowError as exc:
+            # A numerical failure (a singular model, a solver that did not converge) must not
+            # stop the loop with a jump of the command: brake, within the acceleration limit.
+            self._condition(t, "law", True, "law", "law_failure",
+                            f"law: {exc}; command braked to zero")
+            self._interrupt(t)
+            return self._finish(np.zeros(m), "fault", np.full(n, np.nan), np.full(6, np.nan),
+                                None, None, usable=usable)
+
+    def _update(self, t: float, distances: np.ndarray, usable: np.ndarray,
+                measurements: Measurements) -> ControlOutput:
+        cfg = self.config
+        n, m = self.sensor_positions.shape[0], self.robot.exit_points.shape[0]
+        nan_e1, nan_e2 = np.full(n, np.nan), np.full(6, np.nan)
+        mp = self._tags.get("mp")
+        started = self._hold_pose is not None
+        if mp is None or mp.value is None or (not started and not usable.all()):
+            return self._finish(np.zeros(m), "waiting", nan_e1, nan_e2, None, None,
+                                usable=usable)
+        camera_age = mp.age(t)
+        stale = camera_age > cfg.monitor.max_camera_age
+        self._condition(t, "camera", stale, "camera mp", "stale",
+                        lambda: f"camera: platform tag not seen for {camera_age:.2f} s (more "
+                                f"than {cfg.monitor.max_camera_age:g} s); path stopped, command "
+                                f"braked",
+                        "fresh", "camera: platform tag seen again")
+        pose = self.platform_pose_from_tag(mp.value)
+        self._last_pose = pose
+        if stale:
+            self._interrupt(t)
+            return self._finish(np.zeros(m), "fault", nan_e1, nan_e2, None, pose,
+                                usable=usable, camera_age=camera_age)
+        n_usable = int(usable.sum())
+        too_few = started and n_usable < 2
+        self._condition(t, "sensors", too_few, "law", "stopped",
+                        lambda: f"law: {n_usable} distance sensor(s) usable, at least 2 "
+                                f"needed; command braked to zero", "resumed",
+                        "law: distance sensors back")
+        if too_few:
+            self._interrupt(t)
+            return self._finish(np.zeros(m), "fault", nan_e1, nan_e2, None, pose,
+                                usable=usable, camera_age=camera_age)
+        e1_all = self.distance_task.error(distances)
+        e1_all = np.where(usable, e1_all, np.nan)
+        tensions = measurements.tensions
+        slack = over = False
+        if tensions is not None:
+            tv = np.asarray(tensions, dtype=float)
+            if tv.shape == (m,) and np.isfinite(tv).all():
+                slack, over = bool((tv < cfg.slack_tension).any()), \
+                    bool((tv > self.robot.tension_max).any())
+                self._condition(t, "slack", slack, "tension", "slack",
+                                lambda: f"tension: cable(s) {_cables(tv < cfg.slack_tension)} "
+                                        f"below {cfg.slack_tension:g} N (slack); path paused",
+                                "tension_ok", "tension: no cable slack")
+                self._condition(t, "over", over, "tension", "over_tension",
+                                lambda: f"tension: cable(s) "
+                                        f"{_cables(tv > self.robot.tension_max)} above "
+                                        f"{self.robot.tension_max:g} N; path paused",
+                                "tension_ok", "tension: tensions below the limit")
+        degraded = started and (n_usable < n or slack or over)
+        self._condition(t, "degraded", degraded and n_usable < n, "law", "degraded",
+                        lambda: f"law: {n_usable} of {n} distance sensors usable; path paused, "
+                                f"distance kept on them, orientation held", "restored",
+                        "law: every distance sensor in use")
+        if self._refused is not None:
+            return self._finish(np.zeros(m), "fault", e1_all, nan_e2, None, pose,
+                                usable=usable, camera_age=camera_age)
+        if degraded:
+            self._interrupt(t)  # hold where the platform is; planned again once restored
+        else:
+            self._plan(t, pose, self._held_tags(), e1_all)
+        if self._hold_pose is None:
+            return self._finish(np.zeros(m), "waiting", e1_all, nan_e2, None, pose,
+                                usable=usable, camera_age=camera_age)
+        if self._refused is not None:
+            return self._finish(np.zeros(m), "fault", e1_all, nan_e2, None, pose,
+                                usable=usable, camera_age=camera_age)
+        waypoint, phase = self._waypoint(t)
+        if degraded:
+            phase = "degraded"
+        desired = spatial.make_pose(waypoint.rotation, waypoint.position)
+
+        _, _, u_p = self.robot._cables(pose[:3, :3], pose[:3, 3])  # pose built here: no check
+        a = self._forward_jacobian(u_p)
+        # One SVD of Â gives both its truncated pseudo-inverse and ker(Âᵀ).
+        uu, sv, vt, info = _dgesvd(a, full_matrices=1)
+        if info != 0:
+            raise ConvergenceError(f"the SVD of the forward Jacobian did not converge "
+                                   f"(LAPACK info={info})")
+        rank = int(np.sum(sv > cfg.rtol * sv[0]))
+        self._condition(t, "singular", rank < a.shape[1], "law", "singular",
+                        lambda: f"law: the forward Jacobian has rank {rank} < {a.shape[1]} "
+                                f"(σ_min/σ_max = {sv[-1] / sv[0]:.1e}); truncated", "restored",
+                        "law: the forward Jacobian has full rank again")
+        a_pinv = (vt[:rank].T / sv[:rank]) @ uu[:, :rank].T
+        law = cfg.law
+        if n_usable < n:
+            # keep the distance of the sensors' centroid; the orientation is held by task 2
+            l1 = self._l1_constant[usable].mean(axis=0, keepdims=True)
+            e1 = np.array([np.mean(e1_all[usable])])
+            j1 = l1 @ a_pinv
+            law = "gpm"
+        elif cfg.law == "gpm-full" or cfg.interaction == "full":
+            e1 = e1_all
+            # the sign-corrected full form of eq. (2) at the plane estimated online, for the
+            # beam model that is running
+            try:
+                j1 = baselines.full_distance_interaction(self.sensor_positions, distances,
+                                                         cfg.beam) @ a_pinv
+            except ModelError:
+                # distances no plane can produce (a crease in the cone): constant eq. (4)
+                j1 = self._l1_constant @ a_pinv
+        else:
+            e1 = e1_all
+            j1 = self._l1_constant @ a_pinv  # eq. (4), (16)
+        e2, j2 = self.pose_task.evaluate(a_pinv, pose, desired, check=False)
+        lambda2 = cfg.lambda1 * cfg.gain_ratio
+        e2_eff = e2.copy()
+        if cfg.feedforward and phase == "path":
+            e2_eff[:3] -= waypoint.velocity / lambda2
+
+        e3 = None
+        if law == "gpm-classic":
+            u = control.classic_gpm_velocity(j1, e1, j2, e2_eff, cfg.lambda1, lambda2,
+                                             rtol=cfg.rtol)
+        elif law == "pbvs":
+            u = baselines.pbvs_velocity(j2, e2_eff, lambda2, rtol=cfg.rtol)
+        elif law == "ivw":
+            w_d, w_v = self._ivw_weights
+            u = baselines.ivw_velocity(a_pinv, e1, e2_eff, pose[:3, :3], self.sensor_positions,
+                                       cfg.lambda1, lambda2, w_d, w_v, rtol=cfg.rtol)
+        else:
+            u = control.gpm_velocity(j1, e1, j2, e2_eff, cfg.lambda1, cfg.gain_ratio,
+                                     rtol=cfg.rtol)
+        tension = self._tension_task(t, pose, measurements) if cfg.tension_task else None
+        if tension is not None and n_usable == n:
+            # Third level of the stack of tasks, q̇3 = q̇2 + (J3 P12)⁺ (ė3* − J3 q̇2). The null
+            # space of [J1; J2] = L Â⁺ is exactly ker(Âᵀ) = span(N̂) (L = [L1; L2] has full
+            # column rank), so P12 = N̂ N̂ᵀ and (J3 N̂ N̂ᵀ)⁺ = N̂ (J3 N̂)⁺: a 2×2 problem, equal to
+            # control.stack_of_tasks (tested).
+            j3, e3 = tension
+            n_hat = uu[:, rank:]
+            # min-norm least squares by truncated SVD (LAPACK dgelss, relative threshold rtol)
+            j3n = j3 @ n_hat
+            rhs = -cfg.tension_gain * e3 - j3 @ u
+            _, sol, _, _, _, info = _dgelss(j3n, np.concatenate((rhs, np.zeros(max(
+                0, j3n.shape[1] - rhs.shape[0])))), cond=cfg.rtol)
+            z = sol[:j3n.shape[1]] if info == 0 else np.zeros(j3n.shape[1])
+            u = u + n_hat @ z
+        return self._finish(u, phase, e1_all, e2, waypoint, pose, e3, usable=usable,
+                            camera_age=camera_age)
+
+    def _tension_task(self, t: float, camera_pose: np.ndarray,
+                      measurements: Measurements) -> tuple[np.ndarray, np.ndarray] | None:
+        """Third task: internal tensions towards the largest-margin distribution.
+
+        A suspended robot cannot raise all its tensions at once (their vertical components
+        carry the weight), but it can choose how its cables share the load: the self-stress
+        directions are ker(Aᵀ). The camera's pose is too coarse for this (a few degrees of
+        error turn ker(Aᵀ) enough to let a cable go slack), so — as real CDPRs do with their
+        winch encoders — the task models the cables at the pose of the *forward kinematics* of
+        the measured winch lengths (nominal model, warm-started, refreshed every
+        ``tension_update_period``); without encoder lengths it falls back on the camera pose.
+
+        At that pose Â_k with orthonormal basis N of ker(Â_kᵀ), the target t* is the
+        distribution of largest margin to the tension limits (:meth:`Cdpr.tension_feasibility`,
+        a small LP, refreshed every ``tension_target_period``), and e3 = Nᵀ (t − t*). Paying out
+        cable at rate u with the platform at its new equilibrium changes the tensions by
+        ṫ = −K (I − Â (ÂᵀKÂ)⁻¹ ÂᵀK) u with K = diag(EA/l) (quasi-static, geometric stiffness
+        neglected), hence J3 = −Nᵀ K (I − Â (ÂᵀKÂ)⁻¹ ÂᵀK).
+
+        Returns:
+            (J3, e3), or None when the tensions are not measured.
+        """
+        cfg = self.config
+        tensions = measurements.tensions
+        if tensions is None or not np.isfinite(tensions).all():
+            return None
+        if self._tension_model is None or t - self._tension_model_time \
+                >= cfg.tension_update_period - 1e-9:
+            pose = camera_pose
+            winch = measurements.cable_lengths
+            if winch is not None and np.isfinite(winch).all():
+                guess = self._fk_pose if self._fk_pose is not None else camera_pose
+                try:
+                    pose = self.robot.forward_kinematics(winch, guess, tol=1e-7)
+                    self._fk_pose = pose
+                except ConvergenceError:
+                    pose = camera_pose
+            lengths, u_p = self.robot.inverse_kinematics(pose)
+            a = self._forward_jacobian(u_p)
+            if self._tension_target is None or t - self._tension_target_time \
+                    >= cfg.tension_target_period - 1e-9:
+                self._tension_target = self.robot.tension_feasibility(pose).tensions
+                self._tension_target_time = t
+            uu, sv, _ = np.linalg.svd(a, full_matrices=True)
+            rank = int(np.sum(sv > cfg.rtol * sv[0]))
+            n_basis = uu[:, rank:]
+            k = self.robot.stiffness / lengths
+            ka = k[:, None] * a
+            rigid = np.linalg.solve(a.T @ ka, ka.T)          # (ÂᵀKÂ)⁻¹ ÂᵀK, 6×m
+            compliance = np.eye(a.shape[0]) - a @ rigid
+            self._tension_model = (n_basis, -(n_basis.T * k) @ compliance)
+            self._tension_model_time = t
+        n_basis, j3 = self._tension_model
+        e3 = n_basis.T @ (np.asarray(tensions, dtype=float) - self._tension_target)
+        return j3, e3
+
+    def _forward_jacobian(self, u_p: np.ndarray) -> np.ndarray:
+        """A of eq. (14) from the cable directions in F_p: rows [u_iᵀ, (b_i × u_i)ᵀ]."""
+        b_p = self.robot.anchors
+        a = np.empty((u_p.shape[0], 6))
+        a[:, :3] = u_p
+        a[:, 3] = b_p[:, 1] * u_p[:, 2] - b_p[:, 2] * u_p[:, 1]
+        a[:, 4] = b_p[:, 2] * u_p[:, 0] - b_p[:, 0] * u_p[:, 2]
+        a[:, 5] = b_p[:, 0] * u_p[:, 1] - b_p[:, 1] * u_p[:, 0]
+        return a
+
+    def _finish(self, u: np.ndarray, phase: Phase, e1: np.ndarray, e2: np.ndarray,
+                waypoint: Waypoint | None, pose: np.ndarray | None,
+                e3: np.ndarray | None = None, *, usable: np.ndarray | None = None,
+                camera_age: float = math.inf) -> ControlOutput:
+        """Saturate, rate-limit and package the command (NaN/inf never leave here)."""
+        cfg = self.config
+        if not np.isfinite(u).all():
+            u = np.zeros_like(u)
+        # uniform scaling (direction kept), as control.saturate and control.rate_limit
+        peak = float(np.abs(u).max())
+        scale = min(1.0, cfg.max_cable_velocity / peak) if peak > 0.0 else 1.0
+        u = u * scale
+        step = u - self._previous
+        peak_step = float(np.abs(step).max())
+        limit = cfg.max_cable_acceleration * cfg.period
+        rate_limited = peak_step > limit
+        if rate_limited:
+            u = self._previous + step * (limit / peak_step)
+        self._previous = u
+        return ControlOutput(u, phase, e1, e2, waypoint, pose, scale, e3, rate_limited,
+                             usable, camera_age, tuple(self._tick_events))

@@ -1,0 +1,135 @@
+"""Pre-flight check of a planned path: tensions within limits at every waypoint.
+
+The path is planned from the camera's estimates (the platform's position and the target tag),
+so the flown line can be off by the camera's error. Before the platform moves, every waypoint
+of the straight line is checked, together with the poses displaced by ± ``position_margin``
+along each axis of F_w, for a balancing tension distribution within
+``[tension_min + tension_margin, tension_max − tension_margin]`` (the linear program of
+:meth:`cdprfollow.model.cdpr.Cdpr.tension_feasibility`, here solved for every pose at once by
+vertex enumeration, :func:`cdprfollow.model.cdpr.vertex_tension_margins`). The run-time tension
+monitor of the controller covers what this cannot see (the true surface, the true robot).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from cdprfollow.model import spatial
+from cdprfollow.model.cdpr import Cdpr, vertex_tension_margins
+from cdprfollow.errors import InfeasibleError, ModelError
+
+
+@dataclass(frozen=True)
+class PreflightResult:
+    """Outcome of :func:`check_line`.
+
+    Attributes:
+        feasible: every checked pose has the required margin.
+        worst_margin: smallest tension margin found over the checked poses (N).
+        checked: number of poses checked.
+        message: one line: what was checked, or the first infeasible waypoint and its cables.
+    """
+
+    feasible: bool
+    worst_margin: float
+    checked: int
+    message: str
+
+
+def line_waypoints(start: np.ndarray, goal: np.ndarray, spacing: float) -> np.ndarray:
+    """Points (m) every ≤ ``spacing`` along the segment, both ends included, shape (k, 3)."""
+    start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
+    length = float(np.linalg.norm(goal - start))
+    k = max(1, math.ceil(length / spacing))
+    return start + np.linspace(0.0, 1.0, k + 1)[:, None] * (goal - start)
+
+
+def check_line(robot: Cdpr, start: np.ndarray, goal: np.ndarray, rotation: np.ndarray, *,
+               tension_margin: float, position_margin: float = 0.1,
+               spacing: float = 0.1) -> PreflightResult:
+    """Check that the straight line from ``start`` to ``goal`` stays wrench-feasible.
+
+    Args:
+        robot: the nominal robot model.
+        start: first waypoint position in F_w (m).
+        goal: last waypoint position in F_w (m), s* above the target tag.
+        rotation: platform orientation ʷR_p along the line.
+        tension_margin: required margin to the tension limits (N).
+        position_margin: each waypoint is also checked displaced by ± this along x_w, y_w
+            and z_w (m): the camera's position error.
+        spacing: largest distance between checked waypoints (m).
+
+    Returns:
+        :class:`PreflightResult`; infeasible at the first waypoint (from the start) where a
+        checked pose lacks the margin, naming the cables at the binding limit.
+    """
+    if not (math.isfinite(spacing) and spacing > 0.0):
+        raise ModelError(f"check_line: spacing must be a finite value > 0 (m), got {spacing!r}")
+    if not (math.isfinite(position_margin) and position_margin >= 0.0):
+        raise ModelError(f"check_line: position_margin must be finite and ≥ 0 (m), "
+                         f"got {position_margin!r}")
+    offsets = [np.zeros(3)]
+    if position_margin > 0.0:
+        offsets += [sign * position_margin * axis for axis in np.eye(3) for sign in (1.0, -1.0)]
+    points = line_waypoints(start, goal, spacing)
+    poses = [spatial.make_pose(rotation, p + d) for p in points for d in offsets]
+    # every pose at once by vertex enumeration; the LP only where it cannot decide or fails
+    fast = vertex_tension_margins(np.array([robot.jacobian(T) for T in poses]),
+                                  np.array([robot.gravity_wrench(T) for T in poses]),
+                                  robot.tension_min, robot.tension_max)
+    margins = fast[0] if fast is not None else np.full(len(poses), np.nan)
+    worst = math.inf
+    checked = 0
+    for index, pose in enumerate(poses):
+        k, d = divmod(index, len(offsets))
+        d = offsets[d]
+        checked += 1
+        if math.isfinite(margins[index]) and margins[index] >= tension_margin - 1e-9:
+            worst = min(worst, float(margins[index]))
+            continue
+        res = robot.tension_feasibility(pose, margin=tension_margin)
+        worst = min(worst, res.margin)
+        if not res.feasible:
+            p = points[k]
+            cables = _binding_cables(robot, res.tensions, res.margin)
+            where = "" if not d.any() else (f" displaced by ({d[0] * 1e3:+.0f}, "
+                                             f"{d[1] * 1e3:+.0f}, {d[2] * 1e3:+.0f}) mm")
+            margin = ("no balancing tensions (singular pose)" if not math.isfinite(res.margin)
+                      else f"best margin {res.margin:.2f} N < {tension_margin:g} N")
+            return PreflightResult(
+                False, worst, checked,
+                f"waypoint {k + 1} of {len(points)} at ({p[0]:.3f}, {p[1]:.3f}, "
+                f"{p[2]:.3f}) m{where}: {margin}; binding cables {cables}")
+    return PreflightResult(True, worst, checked,
+                           f"{len(points)} waypoints × {len(offsets)} poses feasible, worst "
+                           f"margin {worst:.2f} N (required {tension_margin:g} N, position "
+                           f"margin ±{position_margin * 1e3:.0f} mm)")
+
+
+def require_line(robot: Cdpr, start: np.ndarray, goal: np.ndarray, rotation: np.ndarray,
+                 **kwargs: float) -> PreflightResult:
+    """:func:`check_line`, raising :class:`InfeasibleError` with its message when infeasible."""
+    res = check_line(robot, start, goal, rotation, **kwargs)
+    if not res.feasible:
+        raise InfeasibleError(f"pre-flight: {res.message}")
+    return res
+
+
+def _binding_cables(robot: Cdpr, tensions: np.ndarray, margin: float) -> str:
+    """1-based indices of the cables at the LP's binding limit, as ``"2, 7 (low)"``."""
+    t = np.asarray(tensions, dtype=float)
+    if not math.isfinite(margin):
+        low = np.flatnonzero(t < robot.tension_min + 1e-6)
+        high = np.flatnonzero(t > robot.tension_max - 1e-6)
+    else:
+        low = np.flatnonzero(t <= robot.tension_min + margin + 1e-6)
+        high = np.flatnonzero(t >= robot.tension_max - margin - 1e-6)
+    parts = []
+    if low.size:
+        parts.append(", ".join(str(i + 1) for i in low) + " (low)")
+    if high.size:
+        parts.append(", ".join(str(i + 1) for i in high) + " (high)")
+    return "; ".join(parts) if parts else "none identified"

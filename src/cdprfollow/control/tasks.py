@@ -1,0 +1,415 @@
+"""The two tasks of the paper: their errors and interaction matrices (§II-A, §II-C).
+
+In the style of pink and mink, a task is an object with ``error(...)``,
+``interaction_matrix(...)`` (the matrix L with ė = L v_p, v_p the platform twist (v, ω) in
+F_p) and ``jacobian(a_pinv, ...)`` (J = L A⁺, from cable velocities, eq. 16 and 19):
+
+* :class:`DistanceTask` — T1, the distance sensors: e1 = s − s* (eq. 12), L1 from eq. (4)
+  or from the sign-corrected eq. (2) with surface normals;
+* :class:`PoseTask` — T2, the camera: e2 = (ʷt_p − ʷt_p*, θu(ᵖ*R_p)) (eq. 5, 6, 17) and
+  ᵖL2 = blockdiag(ʷR_p, L_θu) (eq. 7–9, corrected);
+* :func:`estimate_plane` — the local plane seen by three or more distance sensors, from which
+  the full interaction matrix takes its normal when none is given.
+
+Frames (DESIGN.md §1): F_p has its origin on the platform's bottom face and z_p pointing
+down along the sensor beams; the nominal upright pose has ʷR_p = diag(1, −1, −1).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from cdprfollow.model import spatial
+from cdprfollow.errors import ModelError
+
+Array = NDArray[np.float64]
+
+Model = Literal["constant", "full"]
+Beam = Literal["ray", "normal"]
+
+_COLLINEAR_RTOL = 1e-8
+"""Points whose second principal extent is below this fraction of the first are collinear."""
+
+
+def _unit(name: str, value: ArrayLike) -> Array:
+    v = np.asarray(value, dtype=float)
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise ModelError(f"{name}: expected a finite 3-vector, got {value!r}")
+    n = float(np.linalg.norm(v))
+    if n == 0.0:
+        raise ModelError(f"{name}: expected a non-zero 3-vector, got (0, 0, 0)")
+    return v / n
+
+
+def _positions(name: str, value: ArrayLike) -> Array:
+    p = np.array(value, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 3 or p.shape[0] < 3:
+        raise ModelError(f"{name}: expected an (n, 3) array of sensor positions O_pS_i in F_p "
+                         f"(m) with n >= 3, got shape {p.shape}")
+    if not np.all(np.isfinite(p)):
+        raise ModelError(f"{name}: sensor positions must be finite, got {p.tolist()}")
+    return p
+
+
+def _principal_extents(points: Array) -> tuple[Array, Array]:
+    """Singular values and right singular vectors of the centred point cloud."""
+    centred = points - points.mean(axis=0)
+    _, s, vt = np.linalg.svd(centred, full_matrices=True)
+    return np.concatenate((s, np.zeros(3 - s.size))), vt
+
+
+def _check_not_collinear(name: str, points: Array) -> None:
+    s, _ = _principal_extents(points)
+    if not s[1] > _COLLINEAR_RTOL * s[0]:
+        raise ModelError(f"{name}: the points are collinear (principal extents "
+                         f"{s[0]:.3g}, {s[1]:.3g} m); at least three non-collinear points are "
+                         f"needed to define a plane")
+
+
+def estimate_plane(sensor_positions: ArrayLike, distances: ArrayLike,
+                   sensor_axis: ArrayLike = (0.0, 0.0, 1.0), *,
+                   beam: Beam = "ray") -> tuple[Array, float]:
+    """Least-squares plane seen by the distance sensors, in F_p.
+
+    ``beam="ray"`` (laser, the paper's eq. 1 model): sensor i hits the surface at
+    ``O_pS_i + s_i n_S``; the plane is the total-least-squares fit (SVD) through those points.
+
+    ``beam="normal"`` (ultrasonic cone reporting the nearest echo): s_i is the perpendicular
+    distance from O_pS_i to the plane, ``offset − n·O_pS_i = s_i``. With the sensors in a
+    common plane this is linear in the normal's in-plane components and the offset (least
+    squares for n > 3, exact for n = 3); the out-of-plane component follows from |n| = 1.
+
+    Non-finite distances (sensors without a reading) are ignored.
+
+    Args:
+        sensor_positions: O_pS_i (m), shape (n, 3), in F_p.
+        distances: s_i (m), shape (n,).
+        sensor_axis: beam direction n_S in F_p (any non-zero vector; normalised).
+        beam: sensor model, ``"ray"`` or ``"normal"``.
+
+    Returns:
+        ``(normal, offset)``: the plane ``{x : normal·x = offset}`` in F_p, normal a unit
+        vector oriented away from the sensors, into the surface (normal·n_S > 0), offset (m).
+
+    Raises:
+        ModelError: fewer than 3 finite distances, collinear points, distances no plane can
+            produce (beam="normal"), or non-coplanar sensors with beam="normal".
+    """
+    c = _positions("estimate_plane: sensor_positions", sensor_positions)
+    s = np.asarray(distances, dtype=float)
+    if s.shape != (c.shape[0],):
+        raise ModelError(f"estimate_plane: distances must have shape ({c.shape[0]},) (one per "
+                         f"sensor), got {s.shape}")
+    n_s = _unit("estimate_plane: sensor_axis", sensor_axis)
+    ok = np.isfinite(s)
+    if int(ok.sum()) < 3:
+        raise ModelError(f"estimate_plane: at least 3 finite distances are needed, got "
+                         f"{int(ok.sum())} of {s.size} ({s.tolist()})")
+    c, s = c[ok], s[ok]
+    if beam == "ray":
+        hits = c + s[:, None] * n_s
+        ext, vt = _principal_extents(hits)
+        if not ext[1] > _COLLINEAR_RTOL * ext[0]:
+            raise ModelError(f"estimate_plane: the hit points are collinear (principal extents "
+                             f"{ext[0]:.3g}, {ext[1]:.3g} m); no plane is defined")
+        normal = vt[2]
+        centroid = hits.mean(axis=0)
+    elif beam == "normal":
+        ext, vt = _principal_extents(c)
+        if not ext[1] > _COLLINEAR_RTOL * ext[0]:
+            raise ModelError(f"estimate_plane: sensor_positions are collinear (principal "
+                             f"extents {ext[0]:.3g}, {ext[1]:.3g} m)")
+        if ext[2] > _COLLINEAR_RTOL * ext[0]:
+            raise ModelError(f"estimate_plane: beam='normal' needs coplanar sensors; their "
+                             f"out-of-plane extent is {ext[2]:.3g} m (pass the normals to the "
+                             f"task instead)")
+        e1, e2, k = vt
+        centroid_c = c.mean(axis=0)
+        rho = c - centroid_c
+        # offset' − a (e1·ρ_i) − b (e2·ρ_i) = s_i, with n = a e1 + b e2 + γ k.
+        design = np.column_stack((np.ones(s.size), -(rho @ e1), -(rho @ e2)))
+        sol, *_ = np.linalg.lstsq(design, s, rcond=None)
+        d_c, a, b = sol
+        in_plane = a * a + b * b
+        if in_plane > 1.0:
+            raise ModelError(f"estimate_plane: the distance differences {np.ptp(s):.3g} m "
+                             f"exceed what any plane can give over the sensor baseline "
+                             f"(in-plane normal component {np.sqrt(in_plane):.3g} > 1)")
+        gamma = np.sqrt(1.0 - in_plane)
+        normal = a * e1 + b * e2 + gamma * k
+        if normal @ n_s < 0.0:
+            normal = a * e1 + b * e2 - gamma * k
+        # offset = n·x for any surface point: sensor centroid plus its mean distance along n.
+        return normal, float(normal @ centroid_c + d_c)
+    else:
+        raise ModelError(f"estimate_plane: beam must be 'ray' or 'normal', got {beam!r}")
+    cos_axis = float(normal @ n_s)
+    if cos_axis < 0.0:
+        normal = -normal
+        cos_axis = -cos_axis
+    if cos_axis <= 0.0:
+        raise ModelError("estimate_plane: the fitted plane contains the beam axis; the "
+                         "distances are inconsistent with a surface in front of the sensors")
+    return normal, float(normal @ centroid)
+
+
+def distance_interaction_matrix(sensor_positions: ArrayLike, normals: ArrayLike,
+                                distances: ArrayLike | None = None,
+                                sensor_axis: ArrayLike = (0.0, 0.0, 1.0),
+                                beam: Beam = "ray") -> Array:
+    """Interaction matrix of distance sensors facing a locally planar surface, ṡ = L v_p.
+
+    ``beam="ray"``, the sign-corrected eq. (2) (the printed rotation term has the wrong sign,
+    DESIGN.md §2): with c_i = O_pS_i, n_i the surface normal at the hit point (in F_p, into
+    the surface, n_i·n_S > 0), a ray along n_S from c_i to a fixed plane gives
+
+        ṡ_i = −( n_i·v + ((s_i n_S + c_i) × n_i)·ω ) / (n_i·n_S).
+
+    ``beam="normal"``: a sensor reporting the nearest echo measures s_i = offset − n_i·c_i
+    along the normal, whose derivative is ṡ_i = −( n_i·v + (c_i × n_i)·ω ): neither the lever
+    s_i n_S nor the 1/(n_i·n_S) factor appears. The matrix is the Jacobian of the sensor
+    model actually running. At n_i = n_S both reduce to eq. (4).
+
+    Args:
+        sensor_positions: c_i (m), shape (n, 3), in F_p.
+        normals: n_i in F_p, shape (n, 3) or (3,) for one common normal; normalised here.
+        distances: s_i (m), shape (n,); required for ``beam="ray"``.
+        sensor_axis: n_S in F_p.
+        beam: ``"ray"`` or ``"normal"``.
+
+    Returns:
+        L, shape (n, 6): rows (∂s_i/∂v, ∂s_i/∂ω), units 1 and m.
+
+    Raises:
+        ModelError: inconsistent shapes, a normal with n_i·n_S ≤ 0, or missing/non-finite
+            distances for ``beam="ray"``.
+    """
+    f = "distance_interaction_matrix"
+    c = _positions(f"{f}: sensor_positions", sensor_positions)
+    n_s = _unit(f"{f}: sensor_axis", sensor_axis)
+    n = np.array(normals, dtype=float)
+    if n.shape == (3,):
+        n = np.tile(n, (c.shape[0], 1))
+    if n.shape != c.shape or not np.all(np.isfinite(n)):
+        raise ModelError(f"{f}: normals must be finite with shape (3,) or {c.shape}, got "
+                         f"shape {n.shape}")
+    norms = np.linalg.norm(n, axis=1)
+    if not np.all(norms > 0.0):
+        raise ModelError(f"{f}: normals must be non-zero vectors, got {n.tolist()}")
+    n = n / norms[:, None]
+    cos_axis = n @ n_s
+    if not np.all(cos_axis > 0.0):
+        i = int(np.argmin(cos_axis))
+        raise ModelError(f"{f}: normals[{i}] = {n[i].tolist()} has n·n_S = {cos_axis[i]:.3g}; "
+                         f"expected > 0 (normals in F_p, pointing away from the sensors into "
+                         f"the surface — flip an outward normal)")
+    if beam == "ray":
+        if distances is None:
+            raise ModelError(f"{f}: beam='ray' needs the distances (the lever s_i n_S)")
+        s = np.asarray(distances, dtype=float)
+        if s.shape != (c.shape[0],) or not np.all(np.isfinite(s)):
+            raise ModelError(f"{f}: distances must be finite with shape ({c.shape[0]},), got "
+                             f"{np.asarray(distances).tolist()}")
+        lever = s[:, None] * n_s + c
+        return -np.hstack((n, np.cross(lever, n))) / cos_axis[:, None]
+    if beam == "normal":
+        return -np.hstack((n, np.cross(c, n)))
+    raise ModelError(f"{f}: beam must be 'ray' or 'normal', got {beam!r}")
+
+
+def _check_a_pinv(func: str, a_pinv: ArrayLike) -> Array:
+    a = np.asarray(a_pinv, dtype=float)
+    if a.ndim != 2 or a.shape[0] != 6:
+        raise ModelError(f"{func}: a_pinv must be A⁺ with shape (6, m) (m cables), got "
+                         f"{a.shape}")
+    return a
+
+
+class DistanceTask:
+    """Main task T1: keep every distance reading at s* (eq. 12); interaction matrix eq. (4).
+
+    Args:
+        sensor_positions: O_pS_i (m), shape (n, 3), in F_p; n ≥ 3, not collinear.
+        desired_distance: s* (m), > 0 (the paper uses 0.2 m).
+        sensor_axis: beam direction n_S in F_p (the paper's (0, 0, 1): z_p, downwards).
+        model: ``"constant"`` — eq. (4), the matrix at s = s* with n_T = n_S, the paper's
+            choice; ``"full"`` — the sign-corrected eq. (2) at the current distances and
+            normals (:func:`distance_interaction_matrix`).
+        beam: sensor model the full matrix differentiates: ``"ray"`` (laser, eq. 1) or
+            ``"normal"`` (ultrasonic cone reporting the nearest echo, which measures along
+            the surface normal).
+
+    The constant model's row i is ``−[n_Sᵀ, (O_pS_i × n_S)ᵀ]``, i.e. ``[0 0 −1 −y_i x_i 0]``
+    for n_S = z_p: at n_T = n_S the lever ``s_i n_S`` is parallel to n_T and drops out, and so
+    does any offset of the sensor along n_S, so neither s* nor the height of a sensor (its
+    z in F_p) enters, and the form holds for sensors off the plane z = 0. Sign: s is measured
+    along +z_p (down), so moving the platform along +z_p shortens it: ∂s_i/∂v_z = −1.
+    """
+
+    def __init__(self, sensor_positions: ArrayLike, desired_distance: float = 0.2,
+                 sensor_axis: ArrayLike = (0.0, 0.0, 1.0), model: Model = "constant",
+                 beam: Beam = "ray") -> None:
+        c = _positions("DistanceTask: sensor_positions", sensor_positions)
+        _check_not_collinear("DistanceTask: sensor_positions", c)
+        s_star = float(desired_distance)
+        if not (s_star > 0.0 and np.isfinite(s_star)):
+            raise ModelError(f"DistanceTask: desired_distance must be finite and > 0 (m), got "
+                             f"{desired_distance!r}")
+        if model not in ("constant", "full"):
+            raise ModelError(f"DistanceTask: model must be 'constant' or 'full', got {model!r}")
+        if beam not in ("ray", "normal"):
+            raise ModelError(f"DistanceTask: beam must be 'ray' or 'normal', got {beam!r}")
+        self._positions = c
+        self._positions.setflags(write=False)
+        self._axis = _unit("DistanceTask: sensor_axis", sensor_axis)
+        self._axis.setflags(write=False)
+        self.desired_distance = s_star
+        self.model: Model = model
+        self.beam: Beam = beam
+        self._constant = -np.hstack((np.tile(self._axis, (c.shape[0], 1)),
+                                     np.cross(c, self._axis)))
+        self._constant.setflags(write=False)
+
+    @property
+    def sensor_positions(self) -> Array:
+        """O_pS_i (m), shape (n, 3), read-only."""
+        return self._positions
+
+    @property
+    def sensor_axis(self) -> Array:
+        """Unit beam direction n_S in F_p, read-only."""
+        return self._axis
+
+    @property
+    def n_sensors(self) -> int:
+        """Number of distance sensors n (rows of e1 and L1)."""
+        return int(self._positions.shape[0])
+
+    def _distances(self, distances: ArrayLike) -> Array:
+        s = np.asarray(distances, dtype=float)
+        if s.shape != (self.n_sensors,):
+            raise ModelError(f"DistanceTask: distances must have shape ({self.n_sensors},), "
+                             f"got {s.shape}")
+        if not np.all(np.isfinite(s)):
+            bad = [i for i, x in enumerate(s.tolist()) if not np.isfinite(x)]
+            raise ModelError(f"DistanceTask: distances must be finite, sensors {bad} read "
+                             f"{[s[i] for i in bad]} (hold the last reading or wait)")
+        return s
+
+    def error(self, distances: ArrayLike) -> Array:
+        """e1 = s − s* (m), eq. (12), shape (n,)."""
+        return self._distances(distances) - self.desired_distance
+
+    def interaction_matrix(self, distances: ArrayLike | None = None,
+                           normals: ArrayLike | None = None) -> Array:
+        """ᵖL1 (n × 6) with ṡ = L1 v_p, v_p = (v, ω) in F_p, eq. (3).
+
+        Args:
+            distances: current s_i (m). Ignored by the constant model; the full model needs
+                them for the ray lever and to estimate the normal.
+            normals: surface normals in F_p, (n, 3) or (3,), into the surface. Ignored by the
+                constant model; for the full model, when None, one common normal is estimated
+                from the distances with :func:`estimate_plane` (same beam model).
+
+        Returns:
+            L1, shape (n, 6), a new array.
+        """
+        if self.model == "constant":
+            return self._constant.copy()
+        if normals is None:
+            if distances is None:
+                raise ModelError("DistanceTask: the full model needs distances or normals")
+            normals, _ = estimate_plane(self._positions, self._distances(distances), self._axis,
+                                        beam=self.beam)
+        s = None if distances is None else self._distances(distances)
+        return distance_interaction_matrix(self._positions, normals, s, self._axis, self.beam)
+
+    def jacobian(self, a_pinv: ArrayLike, distances: ArrayLike | None = None,
+                 normals: ArrayLike | None = None) -> Array:
+        """J1 = L1 A⁺ (n × m), eq. (16): ė1 = J1 l̇.
+
+        Args:
+            a_pinv: A⁺ (6 × m), the pseudo-inverse of the forward Jacobian of eq. (14).
+            distances: see :meth:`interaction_matrix`.
+            normals: see :meth:`interaction_matrix`.
+        """
+        a = _check_a_pinv("DistanceTask.jacobian", a_pinv)
+        return self.interaction_matrix(distances, normals) @ a
+
+
+def _pose(func: str, name: str, value: ArrayLike) -> Array:
+    t = np.asarray(value, dtype=float)
+    if t.shape != (4, 4) or not np.isfinite(t).all():
+        raise ModelError(f"{func}: {name} must be a finite 4×4 homogeneous pose, got shape "
+                         f"{t.shape}")
+    if abs(t[3, 0]) + abs(t[3, 1]) + abs(t[3, 2]) + abs(t[3, 3] - 1.0) > 1e-8:
+        raise ModelError(f"{func}: {name} must have last row (0, 0, 0, 1), got {t[3].tolist()}")
+    if not spatial.is_rotation(t[:3, :3], tol=1e-6):
+        raise ModelError(f"{func}: the rotation block of {name} is not a rotation matrix "
+                         f"(orthonormal, det +1, within 1e-6)")
+    return t
+
+
+class PoseTask:
+    """Secondary task T2: PBVS on the camera's platform pose, eq. (5), (6), (17).
+
+    e2 = (ʷt_p − ʷt_p*, θu) with θu of ᵖ*R_p = (ʷR_p*)ᵀ ʷR_p, and
+
+        ᵖL2 = blockdiag(ʷR_p, L_θu),  L_θu = spatial.l_theta_u(θu),
+
+    for v_p = (v, ω) in F_p. This replaces eq. (7)–(9) with L_ω ≈ I, which is
+    blockdiag(ʷR_p, ʷR_p): L_ω ≈ I holds for a rotation error expressed in F_w, not for θu
+    of ᵖ*R_p, and with z_p down (ʷR_p ≈ diag(1, −1, −1)) it flips the sign of the yaw
+    feedback (DESIGN.md §2).
+    """
+
+    def error(self, pose: ArrayLike, desired_pose: ArrayLike) -> Array:
+        """e2 = s_v − s_v* (eq. 17), shape (6,): position error (m) then θu (rad).
+
+        Args:
+            pose: ʷT_p, the platform pose as the camera estimates it.
+            desired_pose: ʷT_p*, the current waypoint.
+        """
+        t = _pose("PoseTask.error", "pose", pose)
+        td = _pose("PoseTask.error", "desired_pose", desired_pose)
+        theta_u = spatial.so3_log(td[:3, :3].T @ t[:3, :3])
+        return np.concatenate((t[:3, 3] - td[:3, 3], theta_u))
+
+    def interaction_matrix(self, pose: ArrayLike, desired_pose: ArrayLike) -> Array:
+        """ᵖL2 = blockdiag(ʷR_p, L_θu) (6 × 6), ė2 = ᵖL2 v_p for a fixed desired pose."""
+        t = _pose("PoseTask.interaction_matrix", "pose", pose)
+        td = _pose("PoseTask.interaction_matrix", "desired_pose", desired_pose)
+        theta_u = spatial.so3_log(td[:3, :3].T @ t[:3, :3])
+        out = np.zeros((6, 6))
+        out[:3, :3] = t[:3, :3]
+        out[3:, 3:] = spatial.l_theta_u(theta_u)
+        return out
+
+    def jacobian(self, a_pinv: ArrayLike, pose: ArrayLike, desired_pose: ArrayLike) -> Array:
+        """J2 = ᵖL2 A⁺ (6 × m), eq. (19): ė2 = J2 l̇."""
+        a = _check_a_pinv("PoseTask.jacobian", a_pinv)
+        return self.interaction_matrix(pose, desired_pose) @ a
+
+    def evaluate(self, a_pinv: ArrayLike, pose: ArrayLike, desired_pose: ArrayLike, *,
+                 check: bool = True) -> tuple[Array, Array]:
+        """``(e2, J2)`` in one pass (one θu): what a control loop needs.
+
+        Equal to ``(error(pose, desired_pose), jacobian(a_pinv, pose, desired_pose))``.
+        ``check=False`` skips the input validation, for a caller that builds its poses and
+        A⁺ itself (the controller's hot path).
+        """
+        if check:
+            a = _check_a_pinv("PoseTask.evaluate", a_pinv)
+            t = _pose("PoseTask.evaluate", "pose", pose)
+            td = _pose("PoseTask.evaluate", "desired_pose", desired_pose)
+        else:
+            a, t, td = a_pinv, pose, desired_pose
+        theta_u = spatial.so3_log(td[:3, :3].T @ t[:3, :3])
+        e2 = np.concatenate((t[:3, 3] - td[:3, 3], theta_u))
+        j2 = np.empty((6, a.shape[1]))
+        j2[:3] = t[:3, :3] @ a[:3]
+        j2[3:] = spatial.l_theta_u(theta_u) @ a[3:]
+        return e2, j2

@@ -1,0 +1,1 @@
+"""The robot model: poses, CDPR geometry and kinematics, statics, tensions, robots."""

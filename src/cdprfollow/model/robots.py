@@ -1,0 +1,125 @@
+"""Built-in robots.
+
+``acrobot`` is the 8-cable suspended CDPR of the paper (ACROBOT, IRT Jules Verne; Rousseau
+et al., ICRA 2023, §III-A). Provenance of its numbers (DESIGN.md §3):
+
+============================  ==============================================================
+exit points                   CASPR model library (published), F_w, m
+anchor pattern                CASPR model library: which platform corner and face each cable
+                              reaches (an earlier 0.33 × 0.35 × 0.13 m platform)
+platform size                 paper: 0.18 × 0.18 × 0.15 m
+anchor positions              derived: the CASPR points scaled onto the paper's platform
+tension limits 0–80 N         published
+mass 2.5 kg                   **chosen** (not published): a light aluminium platform with
+                              three ultrasonic sensors and a tag
+EA 20 kN                      **chosen** (not published): a few-mm polymer or steel cable;
+                              with 0.6–1.2 m cables EA/l = 17–35 kN/m
+centre of mass                **chosen**: the centre of the platform box
+============================  ==============================================================
+
+CASPR's points at y = 0.354 m lie 4 mm past its 0.35 m platform; the linear map keeps that,
+so two anchors sit at |y_p| = 0.092 m instead of 0.090 m.
+
+Statics of the default robot (2.5 kg, 0–80 N): the level pose with the platform bottom at
+z = 0.45 m over the cell centre (x, y = 0.6, 0.57 m) is wrench-feasible with a tension margin
+of 4.09 N (2.5–4.1 N over x, y in 0.4–0.8 m). Every cable pulls upwards, so the margin is
+bounded by the weight, ``s ≤ m g / Σ_i (−u_i · z_w)``: a larger margin needs a heavier
+platform (the margin scales with the mass while t_max is not reached), not another crossing
+pattern.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cdprfollow.model.cdpr import Cdpr
+
+ACROBOT_EXIT_POINTS = np.array(
+    [
+        [0.095, 0.040, 1.165],
+        [0.045, 0.100, 1.165],
+        [0.045, 1.040, 1.165],
+        [0.095, 1.095, 1.165],
+        [1.035, 1.095, 1.165],
+        [1.085, 1.040, 1.165],
+        [1.090, 0.095, 1.165],
+        [1.035, 0.045, 1.165],
+    ]
+)
+"""Cable exit points of ACROBOT in F_w (m), from the CASPR model library."""
+
+ACROBOT_CASPR_PLATFORM_POINTS = np.array(
+    [
+        [0.306, 0.000, 0.137],
+        [0.000, 0.327, 0.013],
+        [0.000, 0.025, 0.137],
+        [0.302, 0.354, 0.011],
+        [0.013, 0.354, 0.138],
+        [0.329, 0.025, 0.012],
+        [0.328, 0.332, 0.137],
+        [0.028, 0.000, 0.012],
+    ]
+)
+"""Platform points of the CASPR ACROBOT model (m): origin at a platform corner, z up, on a
+0.33 × 0.35 × 0.13 m platform; z ≈ 0.137 is the top face, z ≈ 0.012 the bottom face."""
+
+CASPR_PLATFORM_SIZE = (0.33, 0.35, 0.13)
+"""Size (x, y, z) of the CASPR ACROBOT platform (m)."""
+
+ACROBOT_PLATFORM_SIZE = (0.18, 0.18, 0.15)
+"""Size (x, y, z) of the paper's ACROBOT platform (m)."""
+
+
+def caspr_to_platform(points: np.ndarray) -> np.ndarray:
+    """Map CASPR ACROBOT platform points onto the paper's platform, in F_p.
+
+    F_p has its origin at the bottom-face centre, x_p = x, y_p = −y, z_p down (right-handed,
+    ``ʷR_p = diag(1, −1, −1)`` when level). Each point keeps its relative position across the
+    platform and its face::
+
+        b = ((x/0.33 − 0.5)·0.18, −(y/0.35 − 0.5)·0.18, −0.15 if on the top face else 0)
+
+    Args:
+        points: (m, 3) CASPR platform points (m).
+
+    Returns:
+        (m, 3) anchors in F_p (m).
+    """
+    pts = np.asarray(points, dtype=float)
+    sx, sy, sz = CASPR_PLATFORM_SIZE
+    px, py, pz = ACROBOT_PLATFORM_SIZE
+    top = pts[:, 2] > 0.5 * sz
+    return np.column_stack(
+        [
+            (pts[:, 0] / sx - 0.5) * px,
+            -(pts[:, 1] / sy - 0.5) * py,
+            np.where(top, -pz, 0.0),
+        ]
+    )
+
+
+def acrobot(mass: float = 2.5, stiffness: float = 20000.0) -> Cdpr:
+    """The ACROBOT 8-cable suspended CDPR (paper §III-A, geometry from CASPR).
+
+    Exit points as published in the CASPR model library; anchors on the paper's
+    0.18 × 0.18 × 0.15 m platform with CASPR's crossing pattern (cables 1, 3, 5, 7 to the top
+    face, 2, 4, 6, 8 to the bottom face), see :func:`caspr_to_platform`. Tension limits
+    0–80 N (published). The mass and the cable stiffness are **not published** and are chosen.
+
+    Args:
+        mass: platform mass (kg); chosen default 2.5 kg.
+        stiffness: axial stiffness EA of every cable (N); chosen default 20 kN.
+
+    Returns:
+        The robot model; its centre of mass is the centre of the platform box,
+        (0, 0, −0.075) m in F_p.
+    """
+    return Cdpr(
+        exit_points=ACROBOT_EXIT_POINTS,
+        anchors=caspr_to_platform(ACROBOT_CASPR_PLATFORM_POINTS),
+        mass=mass,
+        center_of_mass=np.array([0.0, 0.0, -0.5 * ACROBOT_PLATFORM_SIZE[2]]),
+        stiffness=stiffness,
+        tension_min=0.0,
+        tension_max=80.0,
+    )

@@ -1,0 +1,1 @@
+"""Truth: the simulated world (plants, sensors, surfaces, faults) and the loop."""

@@ -1,0 +1,92 @@
+"""The interface every plant implements."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+from cdprfollow.model.cdpr import Cdpr
+
+
+class Plant(ABC):
+    """A simulated CDPR: true geometry, true state, moved by cable velocities.
+
+    Attributes:
+        robot: the *true* robot (differs from the controller's nominal model).
+    """
+
+    robot: Cdpr
+
+    @property
+    @abstractmethod
+    def pose(self) -> np.ndarray:
+        """True platform pose ʷT_p (4×4)."""
+
+    @property
+    @abstractmethod
+    def tensions(self) -> np.ndarray:
+        """True cable tensions (N), shape (m,); NaN where the plant has no tension model."""
+
+    @property
+    def cable_lengths(self) -> np.ndarray:
+        """True geometric cable lengths (exit point to anchor, m), shape (m,)."""
+        return self.robot.cable_vectors(self.pose)[0]
+
+    @property
+    def winch_lengths(self) -> np.ndarray:
+        """What the winch encoders read (m), shape (m,): the unstretched lengths paid out."""
+        return self.cable_lengths
+
+    @property
+    def incompatibility(self) -> float:
+        """Norm of the part of the last command outside the range of the true A at the
+        current pose (m/s): what rigid cables could not have followed."""
+        if self._last_command is None:
+            return 0.0
+        q, _ = np.linalg.qr(self.robot.jacobian(self.pose))
+        u = self._last_command
+        return float(np.linalg.norm(u - q @ (q.T @ u)))
+
+    _last_command: np.ndarray | None = None
+
+    diagnostic_names: tuple[str, ...] = ()
+    """Names (with their unit in the plant's docs) of the extra signals the run log records
+    for this plant (:meth:`diagnostics`); none for the quasi-static plants."""
+
+    def diagnostics(self) -> np.ndarray:
+        """Current values of :attr:`diagnostic_names`, shape (len(diagnostic_names),)."""
+        return np.empty(0)
+
+    @abstractmethod
+    def step(self, cable_velocity: np.ndarray, dt: float) -> None:
+        """Apply cable velocities (m/s, shape (m,)) for ``dt`` seconds."""
+
+
+class WinchPlant(Plant):
+    """A plant whose winches pay out unstretched cable (the elastic and dynamic plants).
+
+    Subclasses keep the state in ``_pose``, ``_tensions`` and ``_unstretched``; the winch
+    encoders read the unstretched lengths.
+    """
+
+    _pose: np.ndarray
+    _tensions: np.ndarray
+    _unstretched: np.ndarray
+
+    @property
+    def pose(self) -> np.ndarray:
+        return self._pose
+
+    @property
+    def tensions(self) -> np.ndarray:
+        return self._tensions
+
+    @property
+    def winch_lengths(self) -> np.ndarray:
+        return self._unstretched
+
+    @property
+    def unstretched_lengths(self) -> np.ndarray:
+        """True unstretched cable lengths L0 (m), shape (m,)."""
+        return self._unstretched

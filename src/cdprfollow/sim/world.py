@@ -1,0 +1,190 @@
+"""The multi-rate simulation loop: truth → sensors → measurements → controller → plant.
+
+The world (plant, surface, sensors, camera, tags) knows the truth; the controller receives
+only :class:`~cdprfollow.control.controller.Measurements`. Each input has its own period and latency;
+between samples the controller sees the latest delivered value (zero-order hold). The plant
+advances at the control period.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping, Protocol
+
+import numpy as np
+
+from cdprfollow.control.controller import ControlOutput, Measurements, SurfaceFollowingController
+from cdprfollow.sim.faults import FaultInjector
+from cdprfollow.study.log import RunLog
+from cdprfollow.sim.plants.base import Plant
+from cdprfollow.sim.sensors.distance import DistanceSensorArray
+from cdprfollow.sim.surfaces import Surface
+
+
+class Camera(Protocol):
+    """What the loop needs of a camera model (statistical or rendered)."""
+
+    def observe(self, true_tag_poses: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Estimated ʷT_tag of each tag in view."""
+
+
+@dataclass
+class World:
+    """The simulated truth.
+
+    Attributes:
+        plant: the true robot and its state.
+        surface: the true (unknown) surface.
+        sensors: the distance sensors (with their drawn calibration offsets).
+        camera: the camera model.
+        tag_poses: true ʷT_tag of the tags fixed in the world, by name.
+        mp_tag_mounting: nominal ᵖT_tag of the platform tag (the camera model applies the
+            mounting error itself).
+        tension_noise_std: noise of the winch tension measurement (N); None: no tension
+            sensing.
+        rng: generator of the run's per-tick random draws (tension noise).
+        faults: injected faults (sensor readings, camera frames), or None.
+    """
+
+    plant: Plant
+    surface: Surface
+    sensors: DistanceSensorArray
+    camera: Camera
+    tag_poses: dict[str, np.ndarray]
+    mp_tag_mounting: np.ndarray
+    tension_noise_std: float | None = 0.2
+    rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
+    faults: FaultInjector | None = None
+
+
+@dataclass(frozen=True)
+class Rates:
+    """Periods and latencies of the loop (s)."""
+
+    control_period: float = 0.1
+    sensor_period: float = 0.08
+    sensor_latency: float = 0.0
+    camera_period: float = 1.0 / 30.0
+    camera_latency: float = 0.0
+
+
+_SKIPPED = object()
+
+
+class _SampledInput:
+    """Samples a source every ``period`` and delivers each sample ``latency`` later.
+
+    ``value`` is the latest delivered sample and ``stamp`` the time (s) it was taken.
+    """
+
+    def __init__(self, period: float, latency: float, initial: Any) -> None:
+        self.period = period
+        self.latency = latency
+        self.value = initial
+        self.stamp = -math.inf
+        self._next = 0.0
+        self._pending: list[tuple[float, float, Any]] = []
+
+    def advance(self, t: float, sample: Callable[[], Any], eps: float = 1e-9,
+                extra_delay: Callable[[float], float] | None = None) -> None:
+        """Take the samples due by ``t`` and deliver those whose latency has elapsed.
+
+        Samples are taken at the first tick at or after their time (the world is only known
+        at ticks; their stamp is that tick). A sample that would be delivered and overwritten
+        within this same call is never seen, so it is not computed. ``extra_delay(t)`` adds a
+        delivery delay (s) to a sample taken at ``t`` (an injected fault); samples then may
+        arrive out of order, the latest delivered one being the value.
+        """
+        due = []
+        while self._next <= t + eps:
+            delay = self.latency + (extra_delay(t) if extra_delay is not None else 0.0)
+            due.append(self._next + delay)
+            self._next += self.period
+        for i, delivery in enumerate(due):
+            superseded = i + 1 < len(due) and max(delivery, due[i + 1]) <= t + eps
+            self._pending.append((delivery, t, _SKIPPED if superseded else sample()))
+        keep = []
+        for delivery, stamp, value in self._pending:
+            if delivery > t + eps:
+                keep.append((delivery, stamp, value))
+            elif value is not _SKIPPED:
+                self.value, self.stamp = value, stamp
+        self._pending = keep
+
+
+def world_tag_poses(world: World) -> dict[str, np.ndarray]:
+    """True ʷT_tag of every tag, the platform's with its nominal mounting."""
+    poses = dict(world.tag_poses)
+    poses["mp"] = world.plant.pose @ world.mp_tag_mounting
+    return poses
+
+
+def simulate(world: World, controller: SurfaceFollowingController, duration: float,
+             rates: Rates = Rates(), log: RunLog | None = None,
+             on_tick: Callable[[float, ControlOutput], None] | None = None) -> RunLog:
+    """Run the closed loop for ``duration`` seconds.
+
+    Args:
+        world: the truth.
+        controller: the controller under test (receives measurements only).
+        duration: simulated time (s).
+        rates: periods and latencies.
+        log: where to record every tick (a new in-memory log if None).
+        on_tick: optional callback after each control tick.
+
+    Returns:
+        The log.
+    """
+    n_sensors = world.sensors.positions.shape[0]
+    log = log if log is not None else RunLog(n_sensors, world.plant.robot.exit_points.shape[0])
+    distances = _SampledInput(rates.sensor_period, rates.sensor_latency,
+                              np.full(n_sensors, np.nan))
+    camera = _SampledInput(rates.camera_period, rates.camera_latency, {})
+    dt = rates.control_period
+    steps = int(round(duration / dt))
+    plant = world.plant
+    commanded_lengths = None
+    truth: list[np.ndarray] = []
+
+    faults = world.faults
+
+    def sample_distances() -> np.ndarray:
+        true = world.sensors.true_distances(plant.pose, world.surface)
+        truth.append(true)
+        reading = world.sensors.reading_from(true)
+        return faults.distances(t, reading) if faults is not None else reading
+
+    def sample_camera() -> dict[str, np.ndarray]:
+        frame = world.camera.observe(world_tag_poses(world))
+        return faults.frame(t, frame) if faults is not None else frame
+
+    delay = faults.camera_delay if faults is not None else None
+
+    try:
+        for k in range(steps + 1):
+            t = k * dt
+            truth.clear()
+            distances.advance(t, sample_distances)
+            camera.advance(t, sample_camera, extra_delay=delay)
+            tensions = None
+            if world.tension_noise_std is not None:
+                tensions = plant.tensions + world.rng.normal(0.0, world.tension_noise_std,
+                                                             plant.tensions.shape)
+            meas = Measurements(time=t, distances=distances.value, tags=camera.value,
+                                tensions=tensions, cable_lengths=plant.winch_lengths.copy(),
+                                distance_stamps=np.full(n_sensors, distances.stamp),
+                                tag_stamps=dict.fromkeys(camera.value, camera.stamp))
+            out = controller.update(meas)
+            if commanded_lengths is None:
+                commanded_lengths = plant.cable_lengths.copy()
+            # ground truth of the beams is logged when the sensors sample (it costs a beam cast)
+            log.record(t, world, meas, out, commanded_lengths, truth[-1] if truth else None)
+            if on_tick is not None:
+                on_tick(t, out)
+            if k < steps:
+                plant.step(out.cable_velocity, dt)
+                commanded_lengths = commanded_lengths + out.cable_velocity * dt
+    finally:
+        log.flush()
+    return log

@@ -1,0 +1,1 @@
+"""Studies: scenarios, experiments, logs, metrics, reports, sweeps, replay."""

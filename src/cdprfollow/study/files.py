@@ -1,0 +1,91 @@
+"""Atomic writes of a run's final files (text, JSON), and the event log.
+
+A final file (metrics, report, figure) is written to a temporary file in the same directory
+and renamed over its destination, so a reader — or a run killed half-way — never sees half a
+file: either the old version or the new one.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import json
+import math
+import os
+import tempfile
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cdprfollow.control.monitoring import FaultEvent
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; rename it over ``path`` if the block succeeds.
+
+    The temporary file keeps ``path``'s suffix, so writers that choose a format from it
+    (matplotlib's ``savefig``) still do.
+    """
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def write_text_atomic(path: str | Path, text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` atomically."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+
+
+def write_bytes_atomic(path: str | Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically."""
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
+
+
+def jsonable(x: Any) -> Any:
+    """``x`` with numpy scalars as Python numbers and non-finite floats as None (JSON)."""
+    if isinstance(x, dict):
+        return {k: jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple, np.ndarray)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, (np.floating, np.integer, np.bool_)):
+        x = x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+def write_json_atomic(path: str | Path, obj: Any) -> None:
+    """Write ``obj`` as indented JSON (NaN/inf as null) to ``path`` atomically."""
+    write_text_atomic(path, json.dumps(jsonable(obj), indent=2) + "\n")
+
+
+EVENT_COLUMNS = ("time_s", "source", "kind", "message")
+
+
+def events_csv(events: Iterable[FaultEvent]) -> str:
+    """The event log as CSV text (columns :data:`EVENT_COLUMNS`)."""
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(EVENT_COLUMNS)
+    writer.writerows(e.as_row() for e in events)
+    return buffer.getvalue()
+
+
+def read_events_csv(path: str | Path) -> list[FaultEvent]:
+    """Read an event log written by :func:`events_csv`."""
+    with open(path, newline="", encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    return [FaultEvent(float(r["time_s"]), r["source"], r["kind"], r["message"]) for r in rows]

@@ -1,0 +1,371 @@
+"""The run log: every signal of every control tick, written incrementally to CSV.
+
+One row per control tick. Columns (SI units; poses as position + unit quaternion w, x, y, z):
+
+* ``t`` (s), ``phase`` (0 waiting, 1 hold above the start, 2 on the path, 3 path ended, 4 fault:
+  command braked to zero — stale camera, fewer than two distance sensors, a refused path or a
+  numerical failure of the law; 5 degraded: path paused on a lost sensor or a slack cable;
+  see ``events.csv`` and docs/faults.md);
+* ``true_*``: true platform pose ʷT_p; ``cam_*``: the camera's estimate of it (NaN before
+  the first frame);
+* ``s_i``: distance readings as the controller holds them (m); ``strue_i``: what each beam
+  sees with no error (m) and ``dist_err``: mean of ``strue_i`` minus s* (m) — recorded on
+  the ticks where the sensors sample (NaN on the others); ``tilt``: angle between z_p and
+  the true surface normal under the platform (rad);
+* ``e1_i`` (m), ``e2_j`` (m, rad): task errors; ``wp_*``: current waypoint (m);
+* ``u_i``: commanded cable velocities (m/s); ``lcmd_i``: commanded lengths (integral of the
+  command from the initial true lengths, m); ``l_i``: true geometric lengths (m);
+  ``tension_i``: true tensions (N); ``incompat``: norm of the command outside the range of
+  the true A (m/s, on the sensor ticks); ``saturation``: uniform scale applied by the
+  velocity saturation;
+* ``gt_*``: true platform position in the true target frame F_t (m) — the paper's C-Track
+  ground truth (Fig. 8); ``vis_*``: the camera's platform position in the camera's target
+  frame (m) and θu of the platform relative to the desired pose (rad) — the paper's Fig. 7;
+* ``meas_mp_*``, ``meas_start_*``, ``meas_target_*``: the tag poses ʷT̂_tag the controller
+  received at this tick (NaN when the tag was not in its input), ``meas_tension_i``: the
+  measured tensions it received (N, NaN without tension sensing), ``meas_winch_i``: the winch
+  encoder lengths it received (m), ``stamp_s_i``: when each distance it received was
+  measured (s, −inf before the first sample; NaN: no stamp given), ``stamp_mp``,
+  ``stamp_start``, ``stamp_target``: when each tag pose was measured (s; NaN: no stamp or
+  tag) — with ``t`` and ``s_i``, every input of the tick, so that ``cdpr-follow replay`` can
+  feed them through a controller again (docs/replay.md);
+* ``cam_age``: age of the platform-tag estimate the controller used (s; inf before the first);
+  ``sensors_used``: the distance sensors the law used, bit i−1 for sensor i (7: all three;
+  the bits of the sensors a fault excluded are clear); ``events``: number of fault events of
+  the tick (their text is in ``events.csv``, docs/faults.md);
+* then the plant's own signals, if it has any (``extra_columns``, from
+  :attr:`Plant.diagnostic_names <cdprfollow.sim.plants.base.Plant.diagnostic_names>`; the MuJoCo
+  plant logs the platform's speed and its swing away from the quasi-static pose).
+
+The file is flushed every ``flush_every`` rows, so an interrupted run keeps what it had.
+"""
+
+from __future__ import annotations
+
+import csv
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from cdprfollow.model import spatial
+
+if TYPE_CHECKING:
+    from cdprfollow.control.controller import ControlOutput, Measurements
+    from cdprfollow.sim.world import World
+
+PHASES = {"waiting": 0, "hold": 1, "path": 2, "arrived": 3, "fault": 4, "degraded": 5}
+
+MEASURED_TAGS = ("mp", "start", "target")
+"""The camera's tags whose received poses are logged (``meas_<tag>_*``)."""
+
+_POSE = ["x", "y", "z", "qw", "qx", "qy", "qz"]
+_FLIP_COLUMNS = np.array([1.0, -1.0, -1.0])
+
+
+class RunLog:
+    """Per-tick record of a run, in memory and optionally on disk.
+
+    Recording a tick stores raw numbers only; the derived columns (quaternions, θu) are
+    computed in batches when rows are flushed or read, which keeps the per-tick cost low.
+
+    Args:
+        n_sensors: number of distance sensors.
+        n_cables: number of cables.
+        path: CSV file to write incrementally (None: memory only).
+        desired_distance: s* (m), for ``dist_err``.
+        flush_every: rows between two writes to disk.
+    """
+
+    def __init__(self, n_sensors: int, n_cables: int, path: str | Path | None = None,
+                 desired_distance: float = 0.2, flush_every: int = 60,
+                 extra_columns: tuple[str, ...] | list[str] = ()) -> None:
+        self.n_sensors = n_sensors
+        self.n_cables = n_cables
+        self.desired_distance = desired_distance
+        s = range(1, n_sensors + 1)
+        c = range(1, n_cables + 1)
+        self.columns: list[str] = (
+            ["t", "phase"]
+            + [f"true_{k}" for k in _POSE] + [f"cam_{k}" for k in _POSE]
+            + [f"s_{i}" for i in s] + [f"strue_{i}" for i in s] + ["dist_err", "tilt"]
+            + [f"e1_{i}" for i in s] + [f"e2_{j}" for j in range(1, 7)]
+            + ["wp_x", "wp_y", "wp_z"]
+            + [f"u_{i}" for i in c] + [f"lcmd_{i}" for i in c] + [f"l_{i}" for i in c]
+            + [f"tension_{i}" for i in c] + ["incompat", "saturation"]
+            + ["gt_x", "gt_y", "gt_z"]
+            + ["vis_x", "vis_y", "vis_z", "vis_tux", "vis_tuy", "vis_tuz"]
+            + [f"meas_{tag}_{k}" for tag in MEASURED_TAGS for k in _POSE]
+            + [f"meas_tension_{i}" for i in c] + [f"meas_winch_{i}" for i in c]
+            + [f"stamp_s_{i}" for i in s] + [f"stamp_{tag}" for tag in MEASURED_TAGS]
+            + ["cam_age", "sensors_used", "events"]
+            + list(extra_columns)
+        )
+        self._n_extra = len(extra_columns)
+        self.write_time = 0.0
+        """Seconds spent formatting and writing rows to disk (the CSV's cost)."""
+        self.index = {name: i for i, name in enumerate(self.columns)}
+        self._raw: list[np.ndarray] = []
+        self._blocks: list[np.ndarray] = []
+        self._derived = 0
+        self._written = 0
+        self._flush_every = flush_every
+        self._file = None
+        self._writer: Any = None
+        self._target_estimate: np.ndarray | None = None
+        self._target_estimate_inv = np.eye(4)
+        self._desired_rotation = np.eye(3)
+        self._target_true: np.ndarray | None = None
+        self._target_true_inv = np.eye(4)
+        self._nan_pose = np.full(12, np.nan)
+        self._nan_cables = np.full(n_cables, np.nan)
+        self._nan_sensors = np.full(n_sensors, np.nan)
+        self._surface: Any = None
+        self._robot: Any = None
+        if path is not None:
+            self._file = open(path, "w", newline="", encoding="utf-8")  # noqa: SIM115
+            self._writer = csv.writer(self._file)
+            self._writer.writerow(self.columns)
+
+    # -- recording ----------------------------------------------------------------------------
+
+    def record(self, t: float, world: World, meas: Measurements, out: ControlOutput,
+               commanded_lengths: np.ndarray, true_distances: np.ndarray | None = None) -> None:
+        """Append one tick.
+
+        Args:
+            t: time (s).
+            world: the truth.
+            meas: what the controller received.
+            out: what it commanded.
+            commanded_lengths: integral of the command (m).
+            true_distances: what the beams saw with no error at this tick (m), when the
+                sensors sampled; the beam ground truth (``strue_*``, ``dist_err``,
+                ``incompat``) is NaN on the other ticks.
+        """
+        plant = world.plant
+        pose = plant.pose
+        if self._surface is None:
+            self._surface, self._robot = world.surface, plant.robot
+        if true_distances is not None:
+            true_d = np.asarray(true_distances, dtype=float)
+            dist_err = float(np.mean(true_d) - self.desired_distance)
+            incompat = 0.0  # filled in by _derive, batched
+        else:
+            true_d = np.full(self.n_sensors, np.nan)
+            dist_err = incompat = float("nan")
+        target_true = world.tag_poses.get("target")
+        estimate = meas.tags.get("target")
+        if estimate is not None and estimate is not self._target_estimate:
+            # cache what depends only on the (held) target estimate
+            self._target_estimate = estimate
+            self._target_estimate_inv = spatial.se3_inv(estimate)
+            # ʷR_p* of target_pose_from_tag: z_p = −z_tag, x_p = x_tag
+            self._desired_rotation = estimate[:3, :3] * _FLIP_COLUMNS
+        gt = np.full(3, np.nan)
+        if target_true is not None:
+            if target_true is not self._target_true:
+                self._target_true = target_true
+                self._target_true_inv = spatial.se3_inv(target_true)
+            gt = self._target_true_inv[:3, :3] @ pose[:3, 3] + self._target_true_inv[:3, 3]
+        cam = self._nan_pose
+        vis_p = np.full(3, np.nan)
+        rel = np.full(9, np.nan)
+        est = out.platform_pose
+        if est is not None:
+            cam = np.concatenate([est[:3, :3].ravel(), est[:3, 3]])
+            if self._target_estimate is not None:
+                t_inv = self._target_estimate_inv
+                vis_p = t_inv[:3, :3] @ est[:3, 3] + t_inv[:3, 3]
+                rel = (self._desired_rotation.T @ est[:3, :3]).ravel()
+        wp = out.waypoint.position if out.waypoint is not None else np.full(3, np.nan)
+        received = []
+        tag_stamps = getattr(meas, "tag_stamps", None) or {}
+        stamps = []
+        for name in MEASURED_TAGS:
+            tag = meas.tags.get(name)
+            received.append(self._nan_pose if tag is None else
+                            np.concatenate([tag[:3, :3].ravel(), tag[:3, 3]]))
+            stamps.append(float(tag_stamps.get(name, np.nan)) if tag is not None else np.nan)
+        distance_stamps = getattr(meas, "distance_stamps", None)
+        parts = [
+            [t, PHASES[out.phase]], pose[:3, :3].ravel(), pose[:3, 3], cam,
+            meas.distances, true_d, [dist_err, np.nan], out.e1, out.e2, wp,
+            out.cable_velocity, commanded_lengths, self._nan_cables, plant.tensions,
+            [incompat, out.saturation], gt, vis_p, rel, *received,
+            self._nan_cables if meas.tensions is None else meas.tensions,
+            self._nan_cables if meas.cable_lengths is None else meas.cable_lengths,
+            self._nan_sensors if distance_stamps is None else distance_stamps, stamps,
+            [out.camera_age, _sensor_mask(out.sensors_in_use), len(out.events)],
+        ]
+        if self._n_extra:
+            parts.append(plant.diagnostics())
+        self._raw.append(np.concatenate(parts))
+        if self._writer is not None and len(self._raw) - self._written >= self._flush_every:
+            self.flush()
+
+    def _derive(self) -> None:
+        """Turn the raw rows not yet derived into log rows (batched rotations)."""
+        if self._derived == len(self._raw):
+            return
+        raw = np.vstack(self._raw[self._derived:])
+        n, m = self.n_sensors, self.n_cables
+        i = 2
+        true_r, true_p = raw[:, i:i + 9], raw[:, i + 9:i + 12]
+        i += 12
+        cam_r, cam_p = raw[:, i:i + 9], raw[:, i + 9:i + 12]
+        i += 12
+        middle = raw[:, i:i + 3 * n + 2 + 6 + 3 + 4 * m + 2 + 3 + 3]
+        i += middle.shape[1]
+        rel = raw[:, i:i + 9]
+        vis_tu = _rotvec(rel)
+        # batched ground truth: tilt against the true surface, true cable lengths
+        rot = true_r.reshape(-1, 3, 3)
+        tilt_col = 2 * n + 1  # `middle` is s (n), strue (n), dist_err, tilt, ...
+        middle[:, tilt_col] = _tilts(rot, true_p, self._surface)
+        l_col = 3 * n + 2 + 6 + 3 + 2 * m
+        middle[:, l_col:l_col + m] = _lengths(rot, true_p, self._robot)
+        inc_col = l_col + 2 * m
+        sampled = np.isfinite(middle[:, inc_col])
+        if sampled.any():
+            u_col = 3 * n + 2 + 6 + 3
+            middle[sampled, inc_col] = _incompatibility(
+                rot[sampled], true_p[sampled], middle[sampled, u_col:u_col + m], self._robot)
+        i += 9
+        received = []
+        for _ in MEASURED_TAGS:
+            tag_r, tag_p = raw[:, i:i + 9], raw[:, i + 9:i + 12]
+            received += [tag_p, _quaternions(tag_r)]
+            i += 12
+        block = np.hstack([raw[:, :2], true_p, _quaternions(true_r), cam_p, _quaternions(cam_r),
+                           middle, vis_tu, *received, raw[:, i:]])
+        self._blocks.append(block)
+        self._derived = len(self._raw)
+
+    def flush(self) -> None:
+        """Write the rows not yet on disk."""
+        self._derive()
+        if self._writer is None or not self._blocks:
+            return
+        data = np.vstack(self._blocks) if len(self._blocks) > 1 else self._blocks[0]
+        self._blocks = [data]
+        assert self._file is not None
+        start = time.perf_counter()
+        self._file.write("".join(",".join(map(repr, row)) + "\n"
+                                 for row in data[self._written:].tolist()))
+        self._written = data.shape[0]
+        self._file.flush()
+        self.write_time += time.perf_counter() - start
+
+    def close(self) -> None:
+        """Flush and close the file."""
+        if self._raw:
+            self.flush()
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+            self._writer = None
+
+    # -- reading ------------------------------------------------------------------------------
+
+    def array(self) -> np.ndarray:
+        """All rows as a (ticks, columns) array."""
+        self._derive()
+        if not self._blocks:
+            return np.empty((0, len(self.columns)))
+        if len(self._blocks) > 1:
+            self._blocks = [np.vstack(self._blocks)]
+        return self._blocks[0]
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        """One column (or a group: ``"s"`` gives s_1..s_n as (ticks, n))."""
+        data = self.array()
+        if name in self.index:
+            return data[:, self.index[name]]
+        group = [c for c in self.columns if c.rsplit("_", 1)[0] == name
+                 and c.rsplit("_", 1)[-1].isdigit()]
+        if not group:
+            raise KeyError(f"no column or column group named {name!r}")
+        return data[:, [self.index[c] for c in group]]
+
+    def __len__(self) -> int:
+        return len(self._raw)
+
+
+def _sensor_mask(mask: np.ndarray | None) -> float:
+    """Bit i set for sensor i + 1 in use (NaN when the controller did not say)."""
+    if mask is None:
+        return float("nan")
+    return float(np.left_shift(1, np.flatnonzero(mask)).sum())
+
+
+def _quaternions(flat_rotations: np.ndarray) -> np.ndarray:
+    """(k, 9) row-major rotations → (k, 4) unit quaternions (w, x, y, z), w ≥ 0; NaN rows kept."""
+    out = np.full((flat_rotations.shape[0], 4), np.nan)
+    ok = np.all(np.isfinite(flat_rotations), axis=1)
+    if ok.any():
+        q = Rotation.from_matrix(flat_rotations[ok].reshape(-1, 3, 3)).as_quat()  # x, y, z, w
+        q = q[:, [3, 0, 1, 2]]
+        q[q[:, 0] < 0] *= -1.0
+        out[ok] = q
+    return out
+
+
+def _rotvec(flat_rotations: np.ndarray) -> np.ndarray:
+    """(k, 9) row-major rotations → (k, 3) θu vectors (rad); NaN rows kept."""
+    out = np.full((flat_rotations.shape[0], 3), np.nan)
+    ok = np.all(np.isfinite(flat_rotations), axis=1)
+    if ok.any():
+        out[ok] = Rotation.from_matrix(flat_rotations[ok].reshape(-1, 3, 3)).as_rotvec()
+    return out
+
+
+def _tilts(rotations: np.ndarray, positions: np.ndarray, surface: Any) -> np.ndarray:
+    """Batched :func:`_tilt`: (k, 3, 3) rotations and (k, 3) positions → (k,) angles (rad)."""
+    z_p = rotations[:, :, 2]
+    d = surface.ray_cast(positions, z_p)
+    out = np.full(positions.shape[0], np.nan)
+    ok = np.isfinite(d)
+    if ok.any():
+        n = surface.normal(positions[ok] + d[ok, None] * z_p[ok])
+        cross = np.linalg.norm(np.cross(z_p[ok], -n), axis=1)
+        out[ok] = np.arctan2(cross, np.einsum("ij,ij->i", z_p[ok], -n))
+    return out
+
+
+def _lengths(rotations: np.ndarray, positions: np.ndarray, robot: Any) -> np.ndarray:
+    """True geometric cable lengths (k, m) of k poses (batched inverse kinematics)."""
+    anchors_w = np.einsum("kij,mj->kmi", rotations, robot.anchors) + positions[:, None, :]
+    return np.linalg.norm(anchors_w - robot.exit_points[None], axis=2)
+
+
+def _incompatibility(rotations: np.ndarray, positions: np.ndarray, commands: np.ndarray,
+                     robot: Any) -> np.ndarray:
+    """Norm of each command's part outside the range of the true A at its pose, (k,) m/s
+    (batched: A of eq. 14 for k poses, one stacked QR)."""
+    anchors_w = np.einsum("kij,mj->kmi", rotations, robot.anchors) + positions[:, None, :]
+    d = anchors_w - robot.exit_points[None]
+    u_w = d / np.linalg.norm(d, axis=2, keepdims=True)
+    u_p = np.einsum("kji,kmj->kmi", rotations, u_w)          # Rᵀ u, in F_p
+    a = np.concatenate([u_p, np.cross(robot.anchors[None], u_p)], axis=2)
+    q, _ = np.linalg.qr(a)
+    proj = np.einsum("kmi,km->ki", q, commands)
+    return np.linalg.norm(commands - np.einsum("kmi,ki->km", q, proj), axis=1)
+
+
+def _tilt(pose: np.ndarray, surface: Any) -> float:
+    """Angle (rad) between z_p and minus the true surface normal below the platform."""
+    z_p = pose[:3, 2]
+    d = surface.ray_cast(pose[:3, 3][None, :], z_p[None, :])[0]
+    if not np.isfinite(d):
+        return float("nan")
+    n = surface.normal((pose[:3, 3] + d * z_p)[None, :])[0]
+    return spatial.angle_between(z_p, -n)
+
+
+def read_csv_log(path: str | Path) -> dict[str, np.ndarray]:
+    """Read a run's ``log.csv`` back as a dict of columns."""
+    data = np.genfromtxt(path, delimiter=",", names=True)
+    return {name: np.asarray(data[name]) for name in data.dtype.names}

@@ -1,0 +1,198 @@
+"""Metrics of a run, against ground truth and against the sensing floor (``metrics.json``).
+
+Definitions (every "final" value is the mean over the last ``final_window`` seconds):
+
+* ``settling_time_s`` — main task on the first plane: from the first controlled tick until
+  max_i |e1_i| (measured, as the paper's Fig. 6) last leaves the band ``settling_band`` ×
+  its initial value, before the path starts. The designed value is the scenario's
+  ``task.settling_time`` (λ1 = ln(1/band)/τ).
+* ``final_distance_error_mm`` — eq. (26)'s idea against ground truth: the true per-beam
+  distances on the true surface (no noise, no calibration offset), averaged, minus s*.
+* ``final_orientation_error_deg`` — angle between z_p and minus the true surface normal below
+  the platform.
+* ``final_position_error_mm`` — true tangential distance of the platform to the target
+  (x, y of the platform origin in the true target frame F_t).
+* ``vision_position_error_mm`` — eq. (25), final: ‖x_p,v − x_p,c‖, the camera's platform
+  position in its estimated F_t against the true one in the true F_t; ``vision_offset_mm``
+  gives the per-axis (x, y, z) offsets (the paper's 35, 50, 36 mm).
+* ``accuracy_ratio`` — vision_position_error_mm / |final_distance_error_mm| (paper: > 15).
+* ``max_transient_mm`` — largest measured |e1_i| after the first settling (at the crease).
+* ``reconvergence_time_s`` — from the moment the true distance error first leaves
+  ``distance_floor_mm + 1 mm`` after settling (the crease) until it is back within it for
+  good.
+* ``steady_rms_mm`` — RMS of the measured e1 over the last ``steady_window`` seconds.
+* ``tension_min_n``, ``tension_max_n`` — extreme true cable tensions over the run.
+* ``completed`` — the path ran to its end and nothing diverged.
+* ``orientation_floor_deg``, ``distance_floor_mm`` — magnitudes (≥ 0) of the final
+  orientation and distance errors of a platform that holds every *measured* distance exactly
+  at s* with no noise, given this run's calibration offsets, on the true surface at the final
+  position: what sensing alone imposes, not the controller's fault.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from cdprfollow.model import spatial
+from cdprfollow.study.log import PHASES, RunLog, _tilt
+from cdprfollow.sim.sensors.distance import DistanceSensorArray
+from cdprfollow.sim.surfaces import Surface
+
+PAPER = {
+    "settling_time_s": 3.4,
+    "final_distance_error_mm": 3.0,
+    "vision_position_error_mm": 50.0,
+    "vision_offset_mm": [35.0, 50.0, 36.0],
+    "accuracy_ratio": 15.0,
+    "camera_final_z_mm": 238.0,
+    "camera_final_xy_mm": 10.0,
+    "e1_converged_time_s": 17.0,
+}
+"""The paper's reported values (§III-B, III-C), for the side-by-side table."""
+
+
+@dataclass(frozen=True)
+class MetricSettings:
+    """Parameters of the metric definitions."""
+
+    desired_distance: float = 0.2
+    settling_band: float = 0.05
+    path_start_time: float = 8.0
+    final_window: float = 1.0
+    steady_window: float = 5.0
+    reconvergence_band: float = 1e-3
+
+
+def sensing_floor(sensors: DistanceSensorArray, surface: Surface, pose: np.ndarray,
+                  desired_distance: float) -> tuple[float, float, np.ndarray]:
+    """Distance and orientation errors of a platform holding every measured distance at s*.
+
+    Keeps the platform origin's horizontal position and the yaw of ``pose``; solves height,
+    roll and pitch so that true distance + calibration offset = s* for every sensor (least
+    squares for more than three), with no noise.
+
+    Returns:
+        (|distance error| (m), orientation error (rad), the pose found).
+    """
+    offsets = sensors.calibration_offsets
+
+    def at(x: np.ndarray) -> np.ndarray:
+        p = pose.copy()
+        p[:3, :3] = spatial.so3_exp([x[1], x[2], 0.0]) @ pose[:3, :3]
+        p[2, 3] = pose[2, 3] + x[0]
+        return p
+
+    def residual(x: np.ndarray) -> np.ndarray:
+        return sensors.true_distances(at(x), surface) + offsets - desired_distance
+
+    sol = least_squares(residual, np.zeros(3), x_scale=[0.01, 0.01, 0.01], xtol=1e-12,
+                        ftol=1e-12, gtol=1e-12)
+    p = at(sol.x)
+    d = float(np.mean(sensors.true_distances(p, surface)) - desired_distance)
+    return abs(d), _tilt(p, surface), p
+
+
+def _final(values: np.ndarray, t: np.ndarray, window: float) -> Any:
+    sel = t >= t[-1] - window + 1e-12
+    return np.nanmean(values[sel], axis=0)
+
+
+def compute_metrics(log: RunLog, sensors: DistanceSensorArray, surface: Surface,
+                    settings: MetricSettings = MetricSettings()) -> dict[str, Any]:
+    """All metrics of a run (see the module docstring for the definitions).
+
+    Args:
+        log: the run's log.
+        sensors: the run's distance sensors (their drawn offsets give the floors).
+        surface: the true surface.
+        settings: metric parameters.
+
+    Returns:
+        A JSON-serialisable dict.
+    """
+    t = log["t"]
+    phase = log["phase"]
+    e1 = log["e1"]
+    e1max = np.fmax.reduce(np.abs(e1), axis=1) if e1.size else np.array([])  # NaN: all NaN
+    dist_err = log["dist_err"]
+    tilt = log["tilt"]
+    active = np.isfinite(e1max)
+    out: dict[str, Any] = {}
+
+    # settling on the first plane
+    settling = float("nan")
+    t_settled = float("nan")
+    if active.any():
+        i0 = int(np.argmax(active))
+        before = (t < settings.path_start_time) & active
+        band = settings.settling_band * e1max[i0]
+        outside = np.nonzero(before & (e1max > band))[0]
+        last_out = outside[-1] if outside.size else i0
+        t_settled = float(t[min(last_out + 1, len(t) - 1)])
+        settling = t_settled - float(t[i0])
+    out["settling_time_s"] = settling
+    out["settling_band"] = settings.settling_band
+    out["settling_band_mm"] = float(settings.settling_band * e1max[int(np.argmax(active))] * 1e3) \
+        if active.any() else float("nan")
+
+    # final values and floors
+    final_pose = log.array()[-1]
+    idx = log.index
+    pose = spatial.make_pose(
+        spatial.rotation_from_quaternion([final_pose[idx[f"true_q{k}"]] for k in "wxyz"]),
+        [final_pose[idx[f"true_{k}"]] for k in "xyz"])
+    floor_d, floor_o, _ = sensing_floor(sensors, surface, pose, settings.desired_distance)
+    out["distance_floor_mm"] = floor_d * 1e3
+    out["orientation_floor_deg"] = float(np.degrees(floor_o))
+    out["final_distance_error_mm"] = float(_final(dist_err, t, settings.final_window) * 1e3)
+    out["final_orientation_error_deg"] = float(np.degrees(_final(tilt, t, settings.final_window)))
+    gt = np.column_stack([log["gt_x"], log["gt_y"], log["gt_z"]])
+    vis = np.column_stack([log["vis_x"], log["vis_y"], log["vis_z"]])
+    gt_f = _final(gt, t, settings.final_window)
+    vis_f = _final(vis, t, settings.final_window)
+    out["final_position_error_mm"] = float(np.hypot(gt_f[0], gt_f[1]) * 1e3)
+    offset = (vis_f - gt_f) * 1e3
+    out["vision_offset_mm"] = [float(v) for v in offset]
+    out["vision_position_error_mm"] = float(np.linalg.norm(offset))
+    out["camera_final_position_mm"] = [float(v) for v in vis_f * 1e3]
+    out["true_final_position_mm"] = [float(v) for v in gt_f * 1e3]
+    fde = abs(out["final_distance_error_mm"])
+    out["accuracy_ratio"] = float(out["vision_position_error_mm"] / fde) if fde > 0 else float("inf")
+
+    # the crease: transient and reconvergence
+    after = (t > t_settled) if np.isfinite(t_settled) else np.zeros_like(t, dtype=bool)
+    out["max_transient_mm"] = float(np.nanmax(e1max[after]) * 1e3) if after.any() else float("nan")
+    band = floor_d + settings.reconvergence_band
+    off = after & (np.abs(dist_err) > band)
+    if off.any():
+        first = int(np.argmax(off))
+        last = int(np.nonzero(off)[0][-1])
+        out["crease_time_s"] = float(t[first])
+        end = t[min(last + 1, len(t) - 1)]
+        out["reconvergence_time_s"] = float(end - t[first])
+        out["reconverged"] = bool(last < len(t) - 1)
+    else:
+        out["crease_time_s"] = float("nan")
+        out["reconvergence_time_s"] = 0.0
+        out["reconverged"] = True
+    steady = t >= t[-1] - settings.steady_window
+    out["steady_rms_mm"] = float(np.sqrt(np.nanmean(e1[steady] ** 2)) * 1e3)
+    # when the measured e1 is back near zero for good (the paper: t ≥ 17 s)
+    big = np.nonzero(after & (e1max > 1e-3))[0]
+    out["e1_converged_time_s"] = float(t[min(big[-1] + 1, len(t) - 1)]) if big.size else t_settled
+
+    tensions = log["tension"]
+    finite = np.isfinite(tensions)
+    out["tension_min_n"] = float(np.min(tensions[finite])) if finite.any() else float("nan")
+    out["tension_max_n"] = float(np.max(tensions[finite])) if finite.any() else float("nan")
+    out["max_incompatibility_mm_s"] = float(np.nanmax(log["incompat"]) * 1e3)
+    out["min_saturation_scale"] = float(np.nanmin(log["saturation"]))
+    diverged = not np.all(np.isfinite(log["true_x"]))
+    out["completed"] = bool(np.any(phase == PHASES["arrived"]) and not diverged
+                            and out["reconverged"])
+    out["camera_final_z_mm"] = float(vis_f[2] * 1e3)
+    return out

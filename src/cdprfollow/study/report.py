@@ -1,0 +1,270 @@
+"""The run report: this run's numbers next to the paper's, with the figures.
+
+Writes ``report.md`` (figures linked) and ``report.html`` (one self-contained file, figures
+embedded).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from cdprfollow.study.files import write_text_atomic
+from cdprfollow.study.metrics import PAPER
+
+
+@dataclass(frozen=True)
+class Check:
+    """One outcome check of the experiment: a name, the rule, and whether it holds."""
+
+    name: str
+    rule: str
+    passed: bool
+
+
+def outcome_checks(m: dict[str, Any], designed_settling: float) -> list[Check]:
+    """The experiment's acceptance checks, evaluated on a run's metrics."""
+    def ok(x: Any) -> bool:
+        return isinstance(x, (int, float)) and math.isfinite(x)
+
+    st = m["settling_time_s"]
+    fde = m["final_distance_error_mm"]
+    checks = [
+        Check("settling time", f"2.5 s ≤ τ ≤ 4.5 s (designed {designed_settling:g} s, paper 3.4 s)",
+              ok(st) and 2.5 <= st <= 4.5),
+        Check("reconvergence after the crease", "≤ 4 s",
+              ok(m["reconvergence_time_s"]) and m["reconvergence_time_s"] <= 4.0
+              and m["reconverged"]),
+        Check("final distance error", "|e_dist| ≤ 3 mm",
+              ok(fde) and abs(fde) <= 3.0),
+        Check("distance error vs sensing floor", "||e_dist| − floor| ≤ 1 mm",
+              ok(fde) and abs(abs(fde) - m["distance_floor_mm"]) <= 1.0),
+        Check("orientation vs sensing floor", "|error − floor| ≤ 0.5°",
+              ok(m["final_orientation_error_deg"])
+              and abs(m["final_orientation_error_deg"] - m["orientation_floor_deg"]) <= 0.5),
+        Check("tensions", f"within [t_min + margin, t_max] = [{m['tension_band_n'][0]:g}, "
+              f"{m['tension_band_n'][1]:g}] N",
+              (not ok(m["tension_min_n"]))
+              or (m["tension_min_n"] >= m["tension_band_n"][0]
+                  and m["tension_max_n"] <= m["tension_band_n"][1])),
+        Check("completed", "the path ran to its end", bool(m["completed"])),
+    ]
+    if m.get("accuracy_ratio_gated", True):
+        # a ratio of two random draws: gated on the default run only (any other seed, camera
+        # or scenario reports it in the table, unjudged: a better camera must not fail)
+        checks.insert(6, Check("accuracy ratio", "vision error / distance error ≥ 15 "
+                               "(paper: > 15; gated on the default run only)",
+                               ok(m["accuracy_ratio"]) and m["accuracy_ratio"] >= 15.0))
+    if "real_time_factor" in m:
+        # 50× for the quasi-static plants; a run may set its own target (the MuJoCo plant's
+        # 1 kHz physics: 20×)
+        target = float(m.get("real_time_factor_target", 50.0))
+        checks.append(Check("speed", f"wall time ≤ 1/{target:g} of simulated time",
+                            m["real_time_factor"] >= target))
+    return checks
+
+
+def _fmt(x: Any, nd: int = 2) -> str:
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    if isinstance(x, (list, tuple)):
+        return "(" + ", ".join(_fmt(v, nd) for v in x) + ")"
+    if isinstance(x, float):
+        return "—" if not math.isfinite(x) else f"{x:.{nd}f}"
+    return str(x)
+
+
+def comparison_rows(m: dict[str, Any]) -> list[tuple[str, str, str, str]]:
+    """(quantity, this run, paper, note) rows of the side-by-side table."""
+    p = PAPER
+    return [
+        ("settling time on the plane (s)", _fmt(m["settling_time_s"]), _fmt(p["settling_time_s"]),
+         f"band {m['settling_band_mm']:.1f} mm ({m['settling_band']:.0%} of the initial error)"),
+        ("final distance error e_dist (mm)", _fmt(m["final_distance_error_mm"]),
+         _fmt(p["final_distance_error_mm"]), "ours: truth, mean of beams − s*"),
+        ("sensing floor of e_dist (mm)", _fmt(m["distance_floor_mm"]), "—",
+         "from this run's calibration offsets"),
+        ("final orientation error (deg)", _fmt(m["final_orientation_error_deg"]), "—",
+         f"floor {m['orientation_floor_deg']:.2f}°"),
+        ("vision position error e_p (mm), eq. 25", _fmt(m["vision_position_error_mm"]),
+         _fmt(p["vision_position_error_mm"]), "camera vs truth in F_t"),
+        ("vision offsets x, y, z (mm)", _fmt(m["vision_offset_mm"], 0), "(35, 50, 36)",
+         "paper: norm 71 mm but e_p = 50 mm"),
+        ("accuracy ratio e_p / e_dist", _fmt(m["accuracy_ratio"], 1), "> 15", ""),
+        ("camera z of the platform at the end (mm)", _fmt(m["camera_final_z_mm"], 0),
+         _fmt(p["camera_final_z_mm"], 0), "true s* = 200 mm"),
+        ("camera x, y at the end (mm)",
+         _fmt(m["camera_final_position_mm"][:2], 1), "±10", ""),
+        ("true tangential position error (mm)", _fmt(m["final_position_error_mm"], 1), "—",
+         "not measured in the paper"),
+        ("max transient at the crease (mm)", _fmt(m["max_transient_mm"]), "—", "Fig. 6"),
+        ("reconvergence after the crease (s)", _fmt(m["reconvergence_time_s"]), "—", ""),
+        ("e1 back under 1 mm for good at (s)", _fmt(m["e1_converged_time_s"], 1),
+         f"{p['e1_converged_time_s']:g}", "paper: t ≥ 17 s"),
+        ("steady RMS of e1 (mm)", _fmt(m["steady_rms_mm"], 3), "—", "last 5 s"),
+        ("tensions min / max (N)", f"{_fmt(m['tension_min_n'], 1)} / {_fmt(m['tension_max_n'], 1)}",
+         "0–80 (limits)", ""),
+    ]
+
+
+FIGURES = [
+    ("fig6_distance_error.png", "Fig. 6 — distance error e1 measured by the sensors"),
+    ("fig7a_vision_position.png", "Fig. 7a — platform position in F_t, camera"),
+    ("fig7b_vision_rotation.png", "Fig. 7b — platform θu in F_t, camera"),
+    ("fig8_ground_truth.png", "Fig. 8 — ground truth against the camera"),
+    ("side_view.png", "Side view of the path over the surface"),
+    ("truth.png", "True distance and parallelism"),
+    ("tensions.png", "Cable tensions"),
+    ("swing.png", "Swing of the platform (dynamic plant)"),
+    ("camera_frame.png", "The rendered camera's last frame, with the detected tags"),
+    ("safety.png", "Safety: phases, distance sensors in use, camera age and fault events"),
+]
+
+
+def _md_cell(text: str) -> str:
+    """Escape the pipes of a Markdown table cell."""
+    return text.replace("|", "\\|")
+
+
+def write_report(out_dir: Path, scenario_name: str, metrics: dict[str, Any],
+                 designed_settling: float, notes: list[str] | None = None) -> tuple[Path, Path]:
+    """Write ``report.md`` and ``report.html`` into ``out_dir``; return their paths."""
+    rows = comparison_rows(metrics)
+    checks = outcome_checks(metrics, designed_settling)
+    md = [f"# cdpr-follow run: {scenario_name}", "",
+          f"Seed {metrics.get('seed', '?')}, {metrics.get('simulated_time_s', float('nan')):.1f} s "
+          f"simulated in {metrics.get('wall_time_s', float('nan')):.2f} s of wall time "
+          f"(real-time factor {metrics.get('real_time_factor', float('nan')):.0f}×).", "",
+          "## This run next to the paper", "",
+          "| quantity | this run | paper | note |", "|---|---|---|---|"]
+    md += [f"| {_md_cell(a)} | {_md_cell(b)} | {_md_cell(c)} | {_md_cell(d)} |"
+           for a, b, c, d in rows]
+    md += ["", "## Outcome checks", "", "| check | rule | result |", "|---|---|---|"]
+    md += [f"| {c.name} | {_md_cell(c.rule)} | {'pass' if c.passed else '**FAIL**'} |"
+           for c in checks]
+    if notes:
+        md += ["", "## Notes", ""] + [f"- {n}" for n in notes]
+    md += ["", "## Figures", ""]
+    md += [f"### {title}\n\n![{title}]({name})\n" for name, title in FIGURES
+           if (out_dir / name).exists()]
+    md_path = out_dir / "report.md"
+    write_text_atomic(md_path, "\n".join(md) + "\n")
+
+    n_pass = sum(c.passed for c in checks)
+    cards = [
+        ("settling time", f"{_fmt(metrics['settling_time_s'])} s", "paper 3.4 s"),
+        ("final distance error", f"{_fmt(metrics['final_distance_error_mm'])} mm",
+         f"floor {_fmt(metrics['distance_floor_mm'])} mm, paper 3 mm"),
+        ("vision error e_p", f"{_fmt(metrics['vision_position_error_mm'], 1)} mm",
+         "paper 50 mm"),
+        ("outcome checks", f"{n_pass} / {len(checks)} pass",
+         "all pass" if n_pass == len(checks) else
+         "failed: " + ", ".join(c.name for c in checks if not c.passed)),
+    ]
+    check_rows = "".join(
+        f"<tr><td>{html.escape(c.name)}</td><td>{html.escape(c.rule)}</td>"
+        f"<td class={'pass' if c.passed else 'fail'}>{'pass' if c.passed else 'FAIL'}</td></tr>"
+        for c in checks)
+    body = [
+        f"<p class=lead>{html.escape(md[2])}</p>",
+        html_cards(cards, ok=n_pass == len(checks)),
+        "<h2>This run next to the paper</h2>",
+        html_table(["quantity", "this run", "paper", "note"], rows),
+        "<h2>Outcome checks</h2>",
+        "<table><thead><tr><th>check</th><th>rule</th><th>result</th></tr></thead>"
+        f"<tbody>{check_rows}</tbody></table>",
+    ]
+    if notes:
+        body.append("<h2>Notes</h2><ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in notes)
+                    + "</ul>")
+    figs = [f"<figure>{img_tag(out_dir / name)}<figcaption>{html.escape(title)}</figcaption>"
+            f"</figure>" for name, title in FIGURES if (out_dir / name).exists()]
+    if figs:
+        body.append("<h2>Figures</h2><div class=figures>" + "".join(figs) + "</div>")
+    page = html_page(f"cdpr-follow run: {scenario_name}", "\n".join(body))
+    html_path = out_dir / "report.html"
+    write_text_atomic(html_path, page)
+    return md_path, html_path
+
+
+# -- HTML rendering (one self-contained file: inline CSS, figures as data URIs) ---------------
+
+CSS = """
+:root { --ink: #1d2329; --muted: #5b6770; --line: #d9dee3; --band: #f5f7f9;
+        --ok: #17703a; --bad: #b3261e; --accent: #1f5f99; }
+* { box-sizing: border-box; }
+body { font: 15px/1.5 system-ui, -apple-system, "Segoe UI", Roboto, "DejaVu Sans", sans-serif;
+       color: var(--ink); max-width: 72rem; margin: 0 auto; padding: 1.5rem 2rem 3rem; }
+header { border-bottom: 3px solid var(--accent); margin-bottom: 1.2rem; }
+h1 { font-size: 1.6rem; margin: 0 0 0.4rem; }
+h2 { font-size: 1.15rem; margin: 2rem 0 0.6rem; padding-bottom: 0.2rem;
+     border-bottom: 1px solid var(--line); }
+.lead { color: var(--muted); margin-top: 0; }
+.cards { display: grid; grid-template-columns: repeat(auto-fit, minmax(14rem, 1fr));
+         gap: 0.8rem; margin: 1rem 0; }
+.card { border: 1px solid var(--line); border-left: 5px solid var(--accent);
+        border-radius: 6px; padding: 0.6rem 0.9rem; background: var(--band); }
+.card.ok { border-left-color: var(--ok); } .card.bad { border-left-color: var(--bad); }
+.card .label { font-size: 0.8rem; text-transform: uppercase; letter-spacing: 0.04em;
+               color: var(--muted); }
+.card .value { font-size: 1.45rem; font-weight: 650; }
+.card .sub { font-size: 0.85rem; color: var(--muted); }
+table { border-collapse: collapse; width: 100%; font-size: 0.92rem; margin: 0.4rem 0; }
+th, td { border-bottom: 1px solid var(--line); padding: 0.35rem 0.6rem; text-align: left;
+         vertical-align: top; }
+th { background: var(--band); font-weight: 600; }
+tbody tr:nth-child(even) td { background: #fafbfc; }
+td.pass { color: var(--ok); font-weight: 650; } td.fail { color: var(--bad); font-weight: 700; }
+ul { padding-left: 1.3rem; } li { margin: 0.25rem 0; }
+.figures { display: grid; grid-template-columns: repeat(auto-fit, minmax(32rem, 1fr));
+           gap: 1rem; }
+figure { margin: 0; border: 1px solid var(--line); border-radius: 6px; padding: 0.5rem;
+         background: #fff; }
+figure img { width: 100%; height: auto; display: block; }
+figcaption { color: var(--muted); font-size: 0.88rem; margin-top: 0.3rem; }
+footer { margin-top: 2.5rem; color: var(--muted); font-size: 0.8rem; }
+"""
+
+
+def img_tag(path: Path) -> str:
+    """An ``<img>`` with the PNG embedded as a base64 data URI."""
+    data = base64.b64encode(Path(path).read_bytes()).decode("ascii")
+    return f'<img alt="{html.escape(Path(path).name)}" src="data:image/png;base64,{data}">'
+
+
+def html_table(header: list[str], rows: list[tuple[str, ...]] | list[list[str]]) -> str:
+    """A table with a header row; every cell is escaped."""
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in row) + "</tr>"
+                   for row in rows)
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def html_cards(cards: list[tuple[str, str, str]], ok: bool | None = None) -> str:
+    """Headline numbers as cards: (label, value, sub-line); the last card is coloured by
+    ``ok`` (green when true, red when false)."""
+    out = []
+    for i, (label, value, sub) in enumerate(cards):
+        cls = "card"
+        if ok is not None and i == len(cards) - 1:
+            cls += " ok" if ok else " bad"
+        out.append(f"<div class='{cls}'><div class=label>{html.escape(label)}</div>"
+                   f"<div class=value>{html.escape(value)}</div>"
+                   f"<div class=sub>{html.escape(sub)}</div></div>")
+    return "<div class=cards>" + "".join(out) + "</div>"
+
+
+def html_page(title: str, body: str) -> str:
+    """A whole self-contained HTML page: inline CSS, no external resource."""
+    from cdprfollow import __version__
+
+    return (f"<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+            f"<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"
+            f"<title>{html.escape(title)}</title><style>{CSS}</style></head><body>\n"
+            f"<header><h1>{html.escape(title)}</h1></header>\n{body}\n"
+            f"<footer>cdpr-follow {html.escape(__version__)} — Rousseau, Pedemonte, Caro, "
+            f"Chaumette, ICRA 2023</footer>\n</body></html>\n")

@@ -1,0 +1,1 @@
+"""Viewers: MCAP logs for Foxglove, the live view, MuJoCo video."""

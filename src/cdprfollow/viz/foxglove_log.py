@@ -1,0 +1,666 @@
+"""A run in Foxglove: an MCAP file (``run.mcap``) with Foxglove schemas, and the same data live.
+
+Open ``run.mcap`` in Foxglove (app or web: *Open local file*) and add a 3D panel and a Plot
+panel: the 3D panel shows the robot's frame and pulleys, the eight cables coloured by tension
+(green at ``tension_min`` to red at ``tension_max``), the platform, the surface, the three
+distance-sensor rays, the tags and the camera, and the planned path with the current
+waypoint; the Plot panel plots e1, e2, the distances, the commands and the tensions.
+
+Topics (message encoding in brackets):
+
+* ``/tf`` — ``foxglove.FrameTransforms`` [protobuf]: ``world`` (F_w) → ``camera`` (F_c),
+  ``platform`` (F_p, the true pose), ``platform_estimate`` (the camera's estimate of F_p, once
+  the controller has one), ``target`` (F_t, the target tag), ``start_tag``; ``platform`` →
+  ``platform_tag``. One message per control tick.
+* ``/scene/static`` — ``foxglove.SceneUpdate`` [protobuf]: the robot's frame and pulleys, the
+  surface (a triangle mesh of its height), the tags, the camera and the planned path; sent
+  at the first tick and then every second (a viewer that joins or seeks late still gets it).
+* ``/scene/robot`` — ``foxglove.SceneUpdate`` [protobuf]: the platform, the cables, the
+  sensor rays and the current waypoint, every tick.
+* ``/errors`` — JSON ``cdprfollow.Errors``: ``e1`` (m, per sensor), ``e2`` (m, m, m, rad,
+  rad, rad), ``dist_err`` (m, truth, on the sensor ticks), ``phase``.
+* ``/distances`` — JSON ``cdprfollow.Distances``: ``measured`` and ``true`` (m, per sensor).
+* ``/commands`` — JSON ``cdprfollow.Commands``: ``cable_velocity`` (m/s, per cable),
+  ``saturation`` (uniform scale of the velocity saturation).
+* ``/tensions`` — JSON ``cdprfollow.Tensions``: ``tension`` (N, per cable, the truth).
+
+Beside ``run.mcap``, ``foxglove_layout.json`` (Foxglove SDK layout format) arranges a 3D
+panel and plots of e1, e2, the commands and the tensions (:func:`layout_json`).
+
+Timestamps are the simulated time: log time = t in nanoseconds (a run starts at 0 s, shown
+by Foxglove as 1970-01-01 00:00:00 UTC).
+
+This module needs the ``foxglove`` extra (``pip install 'cdpr-follow[foxglove]'``, the
+Foxglove SDK); :func:`available` says whether it is installed.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Mapping
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from cdprfollow.study.log import PHASES
+
+if TYPE_CHECKING:
+    from cdprfollow.model.cdpr import Cdpr
+    from cdprfollow.study.experiment import Experiment
+    from cdprfollow.study.log import RunLog
+    from cdprfollow.sim.surfaces import Surface
+
+INSTALL_HINT = "pip install 'cdpr-follow[foxglove]'"
+"""How to install what this module needs."""
+
+FRAMES = {
+    "world": "F_w, the world frame (z up)",
+    "camera": "F_c, the external camera (z along the optical axis)",
+    "platform": "F_p, the platform, true pose (origin at the bottom-face centre, z down)",
+    "platform_estimate": "F_p as the camera estimates it (what the controller uses)",
+    "target": "F_t, the target tag (z along the surface normal)",
+    "start_tag": "the start tag",
+    "platform_tag": "the tag on the platform, in F_p (nominal mounting)",
+}
+"""Frame ids of ``/tf`` and what they are."""
+
+SCENE_TOPICS = {"/tf": "foxglove.FrameTransforms", "/scene/static": "foxglove.SceneUpdate",
+                "/scene/robot": "foxglove.SceneUpdate"}
+SERIES_TOPICS = {"/errors": "cdprfollow.Errors", "/distances": "cdprfollow.Distances",
+                 "/commands": "cdprfollow.Commands", "/tensions": "cdprfollow.Tensions"}
+TOPICS = {**SCENE_TOPICS, **SERIES_TOPICS}
+"""Every topic of ``run.mcap`` and the name of its schema."""
+
+STATIC_PERIOD = 1.0
+"""Period (s) at which ``/scene/static`` is sent again."""
+
+_PHASE_NAMES = {v: k for k, v in PHASES.items()}
+
+
+def available() -> bool:
+    """Whether the Foxglove SDK (the ``foxglove`` extra) is installed."""
+    try:
+        import foxglove  # noqa: F401
+        import foxglove.channels  # noqa: F401 — the SDK with its channels
+    except ImportError:
+        return False
+    return True
+
+
+def _import_foxglove() -> Any:
+    try:
+        import foxglove
+        import foxglove.channels  # noqa: F401 — loads fg.channels
+        import foxglove.messages  # noqa: F401 — loads fg.messages
+    except ImportError as exc:
+        from cdprfollow.errors import CdprFollowError
+
+        raise CdprFollowError(f"the Foxglove SDK is not installed; install it with "
+                              f"{INSTALL_HINT}") from exc
+    return foxglove
+
+
+# -- what is drawn -----------------------------------------------------------------------------
+
+
+def tension_color(tension: float, t_min: float, t_max: float) -> tuple[float, float, float]:
+    """RGB (0–1) of a cable: green at ``t_min``, yellow halfway, red at ``t_max`` (clipped).
+
+    Args:
+        tension: the cable's tension (N); NaN gives grey.
+        t_min: lowest admissible tension (N).
+        t_max: highest admissible tension (N).
+    """
+    if not math.isfinite(tension):
+        return (0.6, 0.6, 0.6)
+    x = min(1.0, max(0.0, (tension - t_min) / max(t_max - t_min, 1e-9)))
+    return (min(1.0, 2.0 * x), min(1.0, 2.0 * (1.0 - x)), 0.1)
+
+
+@dataclass
+class StaticScene:
+    """What does not move: geometry of the robot, the surface, the tags and the camera.
+
+    Attributes:
+        exit_points: (m, 3) cable exit points in F_w (m).
+        anchors: (m, 3) cable anchors in F_p (m).
+        tension_limits: (t_min, t_max) of the cable colours (N).
+        sensor_positions: (n, 3) sensor positions in F_p (m).
+        tag_poses: ʷT_tag of the fixed tags, ``"start"`` and ``"target"``.
+        tag_sizes: printed size of each tag by name (m), ``"mp"`` included.
+        mp_tag_mounting: ᵖT_tag of the platform tag.
+        camera_pose: ʷT_c of the camera, or None.
+        surface_mesh: (vertices (k, 3), triangle indices (j,)) in F_w, or None.
+        path: (q, 3) planned path in F_w (m), or None.
+    """
+
+    exit_points: np.ndarray
+    anchors: np.ndarray
+    tension_limits: tuple[float, float]
+    sensor_positions: np.ndarray
+    tag_poses: dict[str, np.ndarray] = field(default_factory=dict)
+    tag_sizes: dict[str, float] = field(default_factory=dict)
+    mp_tag_mounting: np.ndarray = field(default_factory=lambda: np.eye(4))
+    camera_pose: np.ndarray | None = None
+    surface_mesh: tuple[np.ndarray, np.ndarray] | None = None
+    path: np.ndarray | None = None
+
+    @property
+    def platform_box(self) -> tuple[np.ndarray, np.ndarray]:
+        """Centre and size (m) in F_p of the box spanned by the anchors."""
+        lo, hi = self.anchors.min(axis=0), self.anchors.max(axis=0)
+        return 0.5 * (lo + hi), np.maximum(hi - lo, 0.02)
+
+
+@dataclass
+class Tick:
+    """One control tick as drawn.
+
+    Attributes:
+        t: time (s).
+        phase: controller phase (a name of :data:`cdprfollow.study.log.PHASES`).
+        pose: true ʷT_p (4×4).
+        estimate: the camera's ʷT̂_p (4×4), or None.
+        tensions: true tensions (N), (m,).
+        distances: distance readings the controller holds (m), (n,).
+        true_distances: what the beams see without error (m), (n,) (NaN between samples).
+        e1: main task error (m), (n,).
+        e2: secondary task error (m, rad), (6,).
+        cable_velocity: command (m/s), (m,).
+        saturation: uniform scale applied by the velocity saturation.
+        waypoint: current waypoint position in F_w (m), or None.
+        dist_err: true mean distance error (m), NaN between samples.
+    """
+
+    t: float
+    phase: str
+    pose: np.ndarray
+    estimate: np.ndarray | None
+    tensions: np.ndarray
+    distances: np.ndarray
+    true_distances: np.ndarray
+    e1: np.ndarray
+    e2: np.ndarray
+    cable_velocity: np.ndarray
+    saturation: float
+    waypoint: np.ndarray | None
+    dist_err: float = float("nan")
+
+
+def surface_mesh(surface: Surface, x_range: tuple[float, float], y_range: tuple[float, float],
+                 n: int = 48) -> tuple[np.ndarray, np.ndarray] | None:
+    """A triangle mesh of ``surface.height`` on an n × n grid; None if it has no height.
+
+    Triangles with a vertex off the surface (non-finite height) are left out.
+    """
+    height = getattr(surface, "height", None)
+    if height is None:
+        return None
+    xs = np.linspace(*x_range, n)
+    ys = np.linspace(*y_range, n)
+    gx, gy = np.meshgrid(xs, ys, indexing="ij")
+    try:
+        gz = np.asarray(height(gx.ravel(), gy.ravel()), dtype=float).reshape(n, n)
+    except Exception:  # noqa: BLE001 — a surface without a usable height map is not drawn
+        return None
+    vertices = np.column_stack([gx.ravel(), gy.ravel(), gz.ravel()])
+    ok = np.isfinite(gz)
+    idx = np.arange(n * n).reshape(n, n)
+    tris = []
+    for a, b, c, d in ((idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]),):
+        quad_ok = ok[:-1, :-1] & ok[1:, :-1] & ok[1:, 1:] & ok[:-1, 1:]
+        tris.append(np.stack([a[quad_ok], b[quad_ok], c[quad_ok]], axis=1))
+        tris.append(np.stack([a[quad_ok], c[quad_ok], d[quad_ok]], axis=1))
+    indices = np.concatenate(tris).ravel()
+    if indices.size == 0:
+        return None
+    vertices = np.where(np.isfinite(vertices), vertices, 0.0)
+    return vertices, indices.astype(int)
+
+
+def static_scene(robot: Cdpr, surface: Surface | None, sensor_positions: np.ndarray, *,
+                 tag_poses: Mapping[str, np.ndarray] | None = None,
+                 tag_sizes: Mapping[str, float] | None = None,
+                 mp_tag_mounting: np.ndarray | None = None,
+                 camera_pose: np.ndarray | None = None,
+                 path: np.ndarray | None = None) -> StaticScene:
+    """The static scene of a robot over a surface (the surface meshed over the frame's
+    footprint)."""
+    a = np.asarray(robot.exit_points, dtype=float)
+    mesh = None
+    if surface is not None:
+        lo, hi = a[:, :2].min(axis=0), a[:, :2].max(axis=0)
+        mesh = surface_mesh(surface, (lo[0], hi[0]), (lo[1], hi[1]))
+    return StaticScene(
+        exit_points=a, anchors=np.asarray(robot.anchors, dtype=float),
+        tension_limits=(float(robot.tension_min), float(robot.tension_max)),
+        sensor_positions=np.asarray(sensor_positions, dtype=float),
+        tag_poses={k: np.asarray(v, dtype=float) for k, v in (tag_poses or {}).items()},
+        tag_sizes=dict(tag_sizes or {}),
+        mp_tag_mounting=np.eye(4) if mp_tag_mounting is None else np.asarray(mp_tag_mounting),
+        camera_pose=camera_pose, surface_mesh=mesh, path=path)
+
+
+def experiment_scene(exp: Experiment, path: np.ndarray | None = None) -> StaticScene:
+    """The static scene of a built experiment: true robot, true surface, true tags."""
+    s = exp.scenario
+    w = exp.world
+    spec = getattr(w.camera, "spec", None)
+    surface = w.surface
+    if not hasattr(surface, "height") or type(surface).__name__ == "MujocoGeometry":
+        from cdprfollow.study.experiment import build_surface
+
+        surface = build_surface(s)
+    return static_scene(
+        w.plant.robot, surface, w.sensors.positions, tag_poses=w.tag_poses,
+        tag_sizes={"start": s.tags.start.size, "target": s.tags.target.size,
+                   "mp": s.tags.mp_size},
+        mp_tag_mounting=w.mp_tag_mounting,
+        camera_pose=getattr(spec, "pose", None), path=path)
+
+
+# -- the publisher ---------------------------------------------------------------------------
+
+
+_SCHEMAS: dict[str, dict[str, Any]] = {
+    "/errors": {"e1": "m, per sensor: s − s*", "e2": "m, m, m, rad, rad, rad: s_v − s_v*",
+                "dist_err": "m, truth: mean true beam distance − s*", "phase": ""},
+    "/distances": {"measured": "m, per sensor, as the controller holds them",
+                   "true": "m, per sensor, the beams without error"},
+    "/commands": {"cable_velocity": "m/s, per cable", "saturation": "uniform scale, ≤ 1"},
+    "/tensions": {"tension": "N, per cable, true tensions"},
+}
+
+
+def _json_schema(topic: str) -> bytes:
+    props: dict[str, Any] = {}
+    for name, doc in _SCHEMAS[topic].items():
+        if name == "phase":
+            props[name] = {"type": "string", "description": "controller phase"}
+        elif name in ("dist_err", "saturation"):
+            props[name] = {"type": ["number", "null"], "description": doc}
+        else:
+            props[name] = {"type": "array", "items": {"type": ["number", "null"]},
+                           "description": doc}
+    return json.dumps({"type": "object", "title": SERIES_TOPICS[topic],
+                       "properties": props}).encode()
+
+
+def _num(x: Any) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def _nums(v: np.ndarray) -> list[float | None]:
+    return [_num(x) for x in np.asarray(v, dtype=float).ravel()]
+
+
+class FoxglovePublisher:
+    """Logs a run's ticks on Foxglove channels of one SDK context (an MCAP file, a live
+    server, or both).
+
+    Args:
+        context: a ``foxglove.Context`` (the sinks attached to it receive the messages).
+        scene: the static scene.
+    """
+
+    def __init__(self, context: Any, scene: StaticScene) -> None:
+        fg = _import_foxglove()
+        self._fg = fg
+        self._m = fg.messages
+        ch = fg.channels
+        self.scene = scene
+        self._tf = ch.FrameTransformsChannel("/tf", context=context)
+        self._static = ch.SceneUpdateChannel("/scene/static", context=context)
+        self._robot = ch.SceneUpdateChannel("/scene/robot", context=context)
+        self._series = {
+            topic: fg.Channel(topic, schema=fg.Schema(name=name, encoding="jsonschema",
+                                                      data=_json_schema(topic)),
+                              message_encoding="json", context=context)
+            for topic, name in SERIES_TOPICS.items()}
+        self._next_static = -math.inf
+        self.messages = 0
+
+    # small builders
+    def _v(self, p: Any) -> Any:
+        return self._m.Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2]))
+
+    def _p(self, p: Any) -> Any:
+        return self._m.Point3(x=float(p[0]), y=float(p[1]), z=float(p[2]))
+
+    def _q(self, r: np.ndarray) -> Any:
+        x, y, z, w = Rotation.from_matrix(r).as_quat()
+        return self._m.Quaternion(x=float(x), y=float(y), z=float(z), w=float(w))
+
+    def _pose(self, t: np.ndarray | None = None, position: Any = (0.0, 0.0, 0.0)) -> Any:
+        if t is None:
+            return self._m.Pose(position=self._v(position),
+                                orientation=self._m.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0))
+        return self._m.Pose(position=self._v(t[:3, 3]), orientation=self._q(t[:3, :3]))
+
+    def _c(self, r: float, g: float, b: float, a: float = 1.0) -> Any:
+        return self._m.Color(r=float(r), g=float(g), b=float(b), a=float(a))
+
+    def _stamp(self, t: float) -> Any:
+        ns = int(round(t * 1e9))
+        return self._m.Timestamp(ns // 1_000_000_000, ns % 1_000_000_000)
+
+    def _transform(self, ts: Any, parent: str, child: str, t: np.ndarray) -> Any:
+        return self._m.FrameTransform(timestamp=ts, parent_frame_id=parent, child_frame_id=child,
+                                      translation=self._v(t[:3, 3]),
+                                      rotation=self._q(t[:3, :3]))
+
+    def _entity(self, ts: Any, frame: str, eid: str, **primitives: Any) -> Any:
+        return self._m.SceneEntity(timestamp=ts, frame_id=frame, id=eid,
+                                   frame_locked=frame != "world", **primitives)
+
+    def _static_entities(self, ts: Any) -> list[Any]:
+        m, sc = self._m, self.scene
+        lt = m.LinePrimitiveLineType
+        a = sc.exit_points
+        entities = []
+        # the frame: the pulleys' outline (ordered around their centroid) and posts to the floor
+        centre = a[:, :2].mean(axis=0)
+        order = np.argsort(np.arctan2(a[:, 1] - centre[1], a[:, 0] - centre[0]))
+        outline = [self._p(a[i]) for i in order] + [self._p(a[order[0]])]
+        floor = 0.0
+        if sc.surface_mesh is not None:
+            floor = float(min(0.0, np.min(sc.surface_mesh[0][:, 2])))
+        posts = []
+        for p in a:
+            posts += [self._p(p), self._p([p[0], p[1], floor])]
+        grey = self._c(0.35, 0.38, 0.42)
+        entities.append(self._entity(
+            ts, "world", "robot_frame",
+            lines=[m.LinePrimitive(type=lt.LineStrip, thickness=0.012, points=outline,
+                                   color=grey),
+                   m.LinePrimitive(type=lt.LineList, thickness=0.008, points=posts,
+                                   color=self._c(0.35, 0.38, 0.42, 0.5))],
+            spheres=[m.SpherePrimitive(pose=self._pose(position=p), size=self._v([0.03] * 3),
+                                       color=self._c(0.2, 0.2, 0.25)) for p in a]))
+        if sc.surface_mesh is not None:
+            vertices, indices = sc.surface_mesh
+            entities.append(self._entity(
+                ts, "world", "surface",
+                triangles=[m.TriangleListPrimitive(
+                    pose=self._pose(), points=[self._p(v) for v in vertices],
+                    color=self._c(0.62, 0.70, 0.80, 0.85), indices=[int(i) for i in indices])]))
+        for name, frame in (("start", "start_tag"), ("target", "target")):
+            if name in sc.tag_poses:
+                size = sc.tag_sizes.get(name, 0.08)
+                entities.append(self._entity(
+                    ts, frame, f"tag_{name}",
+                    cubes=[m.CubePrimitive(pose=self._pose(position=(0, 0, 0.001)),
+                                           size=self._v([size, size, 0.002]),
+                                           color=self._c(0.05, 0.05, 0.05))],
+                    texts=[m.TextPrimitive(pose=self._pose(position=(0, 0, 0.03)),
+                                           billboard=True, font_size=14.0, scale_invariant=True,
+                                           color=self._c(0.1, 0.1, 0.1), text=f"{name} tag")]))
+        if sc.camera_pose is not None:
+            entities.append(self._entity(
+                ts, "camera", "camera",
+                cubes=[m.CubePrimitive(pose=self._pose(position=(0, 0, -0.03)),
+                                       size=self._v([0.08, 0.06, 0.06]),
+                                       color=self._c(0.15, 0.15, 0.2))],
+                arrows=[m.ArrowPrimitive(pose=self._m.Pose(
+                    position=self._v([0, 0, 0]),
+                    orientation=self._q(Rotation.from_euler("y", -90, degrees=True)
+                                        .as_matrix())),
+                    shaft_length=0.15, shaft_diameter=0.01, head_length=0.04,
+                    head_diameter=0.03, color=self._c(0.2, 0.4, 0.9))]))
+        if sc.path is not None and len(sc.path) > 1:
+            entities.append(self._entity(
+                ts, "world", "planned_path",
+                lines=[m.LinePrimitive(type=lt.LineStrip, thickness=0.006,
+                                       points=[self._p(p) for p in sc.path],
+                                       color=self._c(1.0, 0.55, 0.0))]))
+        return entities
+
+    def publish(self, tick: Tick) -> None:
+        """Log one tick on every channel (and the static scene when it is due)."""
+        m, sc = self._m, self.scene
+        lt = m.LinePrimitiveLineType
+        ts = self._stamp(tick.t)
+        log_time = int(round(tick.t * 1e9))
+        if tick.t >= self._next_static - 1e-9:
+            self._static.log(m.SceneUpdate(entities=self._static_entities(ts)),
+                             log_time=log_time)
+            self.messages += 1
+            self._next_static = tick.t + STATIC_PERIOD
+        transforms = [self._transform(ts, "world", "platform", tick.pose),
+                      self._transform(ts, "platform", "platform_tag", sc.mp_tag_mounting)]
+        if tick.estimate is not None:
+            transforms.append(self._transform(ts, "world", "platform_estimate", tick.estimate))
+        if sc.camera_pose is not None:
+            transforms.append(self._transform(ts, "world", "camera", sc.camera_pose))
+        for name, frame in (("start", "start_tag"), ("target", "target")):
+            if name in sc.tag_poses:
+                transforms.append(self._transform(ts, "world", frame, sc.tag_poses[name]))
+        self._tf.log(m.FrameTransforms(transforms=transforms), log_time=log_time)
+
+        # the robot: cables (world), platform and rays (F_p), the waypoint (world)
+        r, p = tick.pose[:3, :3], tick.pose[:3, 3]
+        anchors_w = sc.anchors @ r.T + p
+        points, colors = [], []
+        t_min, t_max = sc.tension_limits
+        for i in range(sc.exit_points.shape[0]):
+            tension = float(tick.tensions[i]) if i < len(tick.tensions) else float("nan")
+            c = self._c(*tension_color(tension, t_min, t_max))
+            points += [self._p(sc.exit_points[i]), self._p(anchors_w[i])]
+            colors += [c, c]
+        centre, size = sc.platform_box
+        rays, hits = [], []
+        for i, s_i in enumerate(np.asarray(tick.distances, dtype=float)):
+            if math.isfinite(s_i):
+                o = sc.sensor_positions[i]
+                end = o + np.array([0.0, 0.0, s_i])  # z_p points down, along the beams
+                rays += [self._p(o), self._p(end)]
+                hits.append(m.SpherePrimitive(pose=self._pose(position=end),
+                                              size=self._v([0.012] * 3),
+                                              color=self._c(1.0, 0.3, 0.0)))
+        entities = [
+            self._entity(ts, "world", "cables", lines=[m.LinePrimitive(
+                type=lt.LineList, thickness=0.006, points=points, colors=colors)]),
+            self._entity(ts, "platform", "platform",
+                         cubes=[m.CubePrimitive(pose=self._pose(position=centre),
+                                                size=self._v(size),
+                                                color=self._c(0.75, 0.75, 0.78, 0.9))]),
+            self._entity(ts, "platform", "platform_tag",
+                         cubes=[m.CubePrimitive(
+                             pose=self._pose(sc.mp_tag_mounting @ _translation(0, 0, 0.001)),
+                             size=self._v([sc.tag_sizes.get("mp", 0.064)] * 2 + [0.002]),
+                             color=self._c(0.05, 0.05, 0.05))]),
+        ]
+        if rays:
+            entities.append(self._entity(ts, "platform", "sensor_rays", lines=[m.LinePrimitive(
+                type=lt.LineList, thickness=0.004, points=rays, color=self._c(1.0, 0.45, 0.0))],
+                spheres=hits))
+        if tick.waypoint is not None and np.all(np.isfinite(tick.waypoint)):
+            entities.append(self._entity(ts, "world", "waypoint", spheres=[m.SpherePrimitive(
+                pose=self._pose(position=tick.waypoint), size=self._v([0.02] * 3),
+                color=self._c(1.0, 0.55, 0.0))]))
+        else:
+            entities.append(None)
+        deletions = []
+        if entities[-1] is None:
+            entities.pop()
+            deletions.append(m.SceneEntityDeletion(timestamp=ts, id="waypoint"))
+        self._robot.log(m.SceneUpdate(deletions=deletions, entities=entities),
+                        log_time=log_time)
+
+        series = self._series
+        series["/errors"].log({"e1": _nums(tick.e1), "e2": _nums(tick.e2),
+                               "dist_err": _num(tick.dist_err), "phase": tick.phase},
+                              log_time=log_time)
+        series["/distances"].log({"measured": _nums(tick.distances),
+                                  "true": _nums(tick.true_distances)}, log_time=log_time)
+        series["/commands"].log({"cable_velocity": _nums(tick.cable_velocity),
+                                 "saturation": _num(tick.saturation)}, log_time=log_time)
+        series["/tensions"].log({"tension": _nums(tick.tensions)}, log_time=log_time)
+        self.messages += 7
+
+    def set_path(self, path: np.ndarray | None) -> None:
+        """Replace the planned path of the static scene (sent again at the next tick)."""
+        self.scene.path = path
+        self._next_static = -math.inf
+
+
+def _translation(x: float, y: float, z: float) -> np.ndarray:
+    t = np.eye(4)
+    t[:3, 3] = (x, y, z)
+    return t
+
+
+# -- from a run log ---------------------------------------------------------------------------
+
+
+def _pose_from(data: np.ndarray, index: Mapping[str, int], prefix: str) -> np.ndarray:
+    """(k, 4, 4) poses from the ``prefix_x … prefix_qz`` columns (NaN rows stay NaN)."""
+    cols = [index[f"{prefix}_{k}"] for k in ("x", "y", "z", "qw", "qx", "qy", "qz")]
+    block = data[:, cols]
+    out = np.full((block.shape[0], 4, 4), np.nan)
+    ok = np.all(np.isfinite(block), axis=1)
+    out[:, 3] = [0.0, 0.0, 0.0, 1.0]
+    if ok.any():
+        q = block[ok][:, [4, 5, 6, 3]]  # x, y, z, w
+        out[ok, :3, :3] = Rotation.from_quat(q).as_matrix()
+        out[ok, :3, 3] = block[ok, :3]
+    return out
+
+
+def ticks_from_log(log: RunLog) -> list[Tick]:
+    """The drawn ticks of a run log."""
+    data = log.array()
+    idx = log.index
+
+    def group(name: str) -> np.ndarray:
+        return log[name]
+
+    poses = _pose_from(data, idx, "true")
+    estimates = _pose_from(data, idx, "cam")
+    tensions, s, strue = group("tension"), group("s"), group("strue")
+    e1, e2, u = group("e1"), group("e2"), group("u")
+    wp = data[:, [idx["wp_x"], idx["wp_y"], idx["wp_z"]]]
+    ticks = []
+    for k in range(data.shape[0]):
+        est = estimates[k] if np.all(np.isfinite(estimates[k])) else None
+        ticks.append(Tick(
+            t=float(data[k, idx["t"]]), phase=_PHASE_NAMES.get(int(data[k, idx["phase"]]), "?"),
+            pose=poses[k], estimate=est, tensions=tensions[k], distances=s[k],
+            true_distances=strue[k], e1=e1[k], e2=e2[k], cable_velocity=u[k],
+            saturation=float(data[k, idx["saturation"]]),
+            waypoint=wp[k] if np.all(np.isfinite(wp[k])) else None,
+            dist_err=float(data[k, idx["dist_err"]])))
+    return ticks
+
+
+def planned_path(log: RunLog) -> np.ndarray | None:
+    """The waypoints the controller followed (F_w, m), without repeats; None if none."""
+    wp = np.column_stack([log["wp_x"], log["wp_y"], log["wp_z"]])
+    wp = wp[np.all(np.isfinite(wp), axis=1)]
+    if wp.shape[0] < 2:
+        return None
+    keep = np.concatenate([[True], np.any(np.abs(np.diff(wp, axis=0)) > 1e-9, axis=1)])
+    return wp[keep]
+
+
+def write_mcap(path: str | Path, scene: StaticScene, ticks: list[Tick],
+               metadata: Mapping[str, str] | None = None) -> Path:
+    """Write ticks into an MCAP file (written to a temporary name, then moved in place).
+
+    Args:
+        path: the ``.mcap`` file to write (replaced if it exists).
+        scene: the static scene.
+        ticks: the ticks, in time order.
+        metadata: key–value strings stored as the MCAP metadata record ``"run"``.
+
+    Returns:
+        The path written.
+    """
+    from cdprfollow.study.files import atomic_path
+
+    fg = _import_foxglove()
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        context = fg.Context()
+        writer = fg.open_mcap(tmp, allow_overwrite=True, context=context)
+        try:
+            publisher = FoxglovePublisher(context, scene)
+            for tick in ticks:
+                publisher.publish(tick)
+            if metadata:
+                writer.write_metadata("run", {str(k): str(v) for k, v in metadata.items()})
+        finally:
+            writer.close()
+    return path
+
+
+def write_run_mcap(exp: Experiment, log: RunLog, path: str | Path) -> Path:
+    """Write a finished run's ``run.mcap`` (see the module's docstring for its topics)."""
+    s = exp.scenario
+    scene = experiment_scene(exp, planned_path(log))
+    meta = {"scenario": s.name, "seed": str(s.simulation.seed),
+            "duration_s": f"{s.simulation.duration:g}", "frames": json.dumps(FRAMES),
+            "tension_colours": f"green at {scene.tension_limits[0]:g} N, red at "
+                               f"{scene.tension_limits[1]:g} N"}
+    return write_mcap(path, scene, ticks_from_log(log), meta)
+
+
+def layout_json(n_sensors: int, n_cables: int) -> str | None:
+    """A Foxglove layout (the SDK's layout format, JSON) for a run: a 3D panel in ``world``
+    beside plots of e1, the position part of e2, the cable commands and the tensions; None if
+    the installed SDK has no layouts module."""
+    try:
+        import foxglove.layouts as fl
+    except ImportError:
+        return None
+
+    def plot(title: str, series: list[tuple[str, str]]) -> Any:
+        return fl.SplitItem(content=fl.PlotPanel(title=title, config=fl.PlotConfig(
+            paths=[fl.PlotSeries(value=v, label=label) for v, label in series])))
+
+    plots = fl.SplitContainer(direction="column", items=[
+        plot("e1 = s − s* (m)", [(f"/errors.e1[{i}]", f"sensor {i + 1}")
+                                 for i in range(n_sensors)]),
+        plot("e2, position (m)", [(f"/errors.e2[{i}]", k) for i, k in enumerate("xyz")]),
+        plot("cable velocities (m/s)", [(f"/commands.cable_velocity[{i}]", f"cable {i + 1}")
+                                        for i in range(n_cables)]),
+        plot("tensions (N)", [(f"/tensions.tension[{i}]", f"cable {i + 1}")
+                              for i in range(n_cables)]),
+    ])
+    layout = fl.Layout(content=fl.SplitContainer(direction="row", items=[
+        fl.SplitItem(proportion=3, content=fl.ThreeDeePanel(
+            title="cdpr-follow", config=fl.ThreeDeeConfig(follow_tf="world"))),
+        fl.SplitItem(proportion=2, content=plots)]))
+    return layout.to_json()
+
+
+def mcap_note(out_dir: Path) -> str:
+    """One line for the report and the command line about ``out_dir / "run.mcap"``."""
+    if (Path(out_dir) / "run.mcap").exists():
+        return ("3D replay: run.mcap — open it in Foxglove (frames, robot, cables coloured by "
+                "tension, sensor rays, path; time series of e1, e2, distances, commands); "
+                "foxglove_layout.json arranges the panels.")
+    return f"run.mcap not written: the Foxglove SDK is not installed ({INSTALL_HINT})."
+
+
+def run_mcap(exp: Experiment, log: RunLog, out_dir: Path) -> str:
+    """Write ``out_dir / "run.mcap"`` if the Foxglove SDK is installed (else remove a stale
+    one) and return the line that says so (:func:`mcap_note`)."""
+    path = Path(out_dir) / "run.mcap"
+    layout = Path(out_dir) / "foxglove_layout.json"
+    if available():
+        write_run_mcap(exp, log, path)
+        text = layout_json(log.n_sensors, log.n_cables)
+        if text is not None:
+            from cdprfollow.study.files import write_text_atomic
+
+            write_text_atomic(layout, text + "\n")
+    else:
+        for stale in (path, layout):
+            if stale.exists():
+                stale.unlink()
+    return mcap_note(out_dir)
