@@ -87,7 +87,7 @@ def test_command_does_not_depend_on_the_true_state() -> None:
 
 
 def test_converges_from_twenty_degrees_of_yaw() -> None:
-    """DESIGN.md §2: with eq. (7)–(9) copied (L_ω = I) the yaw feedback has the wrong sign.
+    """docs/design.md §2: with eq. (7)–(9) copied (L_ω = I) the yaw feedback has the wrong sign.
     With the correct ᵖL2 the yaw error decays; a perfect camera isolates the law."""
     s = load_scenario("acrobot", ["initial.rpy_deg=[0.0, 0.0, 20.0]", "camera.error_scale=0.0",
                                   "simulation.duration=14.0", "trajectory.start_time=13.0"])

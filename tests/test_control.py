@@ -1,7 +1,7 @@
 """The fusion laws: priority, rank deficiency, batching, N tasks, saturation.
 
 Test matrices are built as in the paper, J1 = L1 A⁺ and J2 = L2 A⁺ (eq. 16, 19), with A the
-8 × 6 forward Jacobian (eq. 14) of an ACROBOT-like robot (DESIGN.md §3 exit points, anchors
+8 × 6 forward Jacobian (eq. 14) of an ACROBOT-like robot (docs/design.md §3 exit points, anchors
 on the paper's 0.18 × 0.18 × 0.15 m platform) at random poses, L1 from eq. (4) with random
 sensor layouts and L2 = blockdiag(ʷR_p, L_θu). Then J2 P1 has rank 3 of 6 with round-off
 singular values, the case the truncated pseudo-inverse exists for.

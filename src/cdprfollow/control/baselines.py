@@ -9,7 +9,7 @@ to them by ``ControllerConfig.law``:
 * ``"ivw"`` — feature-level inverse-variance weighting, eq. (10)–(11),
   :func:`ivw_velocity`; the construction is below.
 * ``"gpm-full"`` — eq. (24) with the *full* distance interaction matrix,
-  :func:`full_distance_interaction`: the sign-corrected eq. (2) (DESIGN.md §2) at the normal
+  :func:`full_distance_interaction`: the sign-corrected eq. (2) (docs/design.md §2) at the normal
   estimated online from the three distances, with the beam model that is actually running
   (``"normal"`` for the ultrasonic cone's nearest echo, ``"ray"`` for a laser).
 
@@ -35,7 +35,7 @@ expressed in F_p, ordered (x, y, z, θx, θy, θz):
 The fused feature error e_f takes, for the shared (z, θx, θy), eq. (10):
 ``e_f,k = w_d,k δ_d,k + w_v,k δ_v,k`` with ``w_d,k = σ_v,k⁻² / (σ_d,k⁻² + σ_v,k⁻²)`` and
 ``w_v,k = 1 − w_d,k`` (:func:`ivw_weights`; the fused variance is 1/(σ_d⁻² + σ_v⁻²), smaller
-than either — eq. (11)'s σ = 4.0 mm is not what eq. (10) gives, DESIGN.md §2); and for
+than either — eq. (11)'s σ = 4.0 mm is not what eq. (10) gives, docs/design.md §2); and for
 (x, y, θz), which only the camera sees, ``e_f,k = δ_v,k``. Its interaction matrix blends the
 rows the same way: ``L_f,k = w_d,k (M⁺ L1)_k + w_v,k L_v,k`` with
 ``L_v = [[I, [δ_v,p]×], [0, L_θu]]`` (d/dt of ʷR_pᵀ Δt is ``v + [ʷR_pᵀ Δt]× ω`` for a fixed
@@ -202,7 +202,7 @@ def full_distance_interaction(sensor_positions: ArrayLike, distances: ArrayLike,
                               sensor_axis: ArrayLike = (0.0, 0.0, 1.0)) -> Array:
     """L1 of the running sensor model at the plane estimated from the distances, (n, 6).
 
-    The sign-corrected eq. (2) (DESIGN.md §2) at one common normal estimated by
+    The sign-corrected eq. (2) (docs/design.md §2) at one common normal estimated by
     :func:`~cdprfollow.control.tasks.estimate_plane` *with the same beam model*: ``"ray"`` (laser:
     hit points ``c_i + s_i n_S``, lever ``s_i n_S`` and the 1/(n·n_S) factor) or
     ``"normal"`` (ultrasonic nearest echo: perpendicular distances, no lever). Equal to

@@ -2,7 +2,7 @@
 
 This is the part a user drops into their own loop. It knows the *nominal* robot model and
 receives only measurement values (distances, camera tag poses, optionally winch tensions) —
-never the plant's state (DESIGN.md §4). As in the paper, the cable directions in A and ʷR_p
+never the plant's state (docs/design.md §4). As in the paper, the cable directions in A and ʷR_p
 in L2 come from the camera's pose estimate of the platform.
 
 Per tick (:meth:`SurfaceFollowingController.update`):

@@ -17,7 +17,7 @@ Pseudo-inverses are truncated SVD pseudo-inverses (as in ViSP): singular values
 σ_i ≤ rtol·σ_max are treated as zero. This matters: J2 P1 is rank-deficient by construction
 (rank 3 of 6 for an 8-cable robot, whose ker(Aᵀ) has dimension 2), and numpy's default
 ``pinv`` threshold (max(k, n)·eps ≈ 1e-15, relative) keeps its round-off singular values
-and returns commands of 10³–10¹⁴ (DESIGN.md §2). Nothing here forms normal equations (JᵀJ),
+and returns commands of 10³–10¹⁴ (docs/design.md §2). Nothing here forms normal equations (JᵀJ),
 which would square the condition number.
 """
 

@@ -11,7 +11,7 @@ F_p) and ``jacobian(a_pinv, ...)`` (J = L A⁺, from cable velocities, eq. 16 an
 * :func:`estimate_plane` — the local plane seen by three or more distance sensors, from which
   the full interaction matrix takes its normal when none is given.
 
-Frames (DESIGN.md §1): F_p has its origin on the platform's bottom face and z_p pointing
+Frames (docs/design.md §1): F_p has its origin on the platform's bottom face and z_p pointing
 down along the sensor beams; the nominal upright pose has ʷR_p = diag(1, −1, −1).
 """
 
@@ -163,7 +163,7 @@ def distance_interaction_matrix(sensor_positions: ArrayLike, normals: ArrayLike,
     """Interaction matrix of distance sensors facing a locally planar surface, ṡ = L v_p.
 
     ``beam="ray"``, the sign-corrected eq. (2) (the printed rotation term has the wrong sign,
-    DESIGN.md §2): with c_i = O_pS_i, n_i the surface normal at the hit point (in F_p, into
+    docs/design.md §2): with c_i = O_pS_i, n_i the surface normal at the hit point (in F_p, into
     the surface, n_i·n_S > 0), a ray along n_S from c_i to a fixed plane gives
 
         ṡ_i = −( n_i·v + ((s_i n_S + c_i) × n_i)·ω ) / (n_i·n_S).
@@ -363,7 +363,7 @@ class PoseTask:
     for v_p = (v, ω) in F_p. This replaces eq. (7)–(9) with L_ω ≈ I, which is
     blockdiag(ʷR_p, ʷR_p): L_ω ≈ I holds for a rotation error expressed in F_w, not for θu
     of ᵖ*R_p, and with z_p down (ʷR_p ≈ diag(1, −1, −1)) it flips the sign of the yaw
-    feedback (DESIGN.md §2).
+    feedback (docs/design.md §2).
     """
 
     def error(self, pose: ArrayLike, desired_pose: ArrayLike) -> Array:

@@ -25,7 +25,7 @@ from cdprfollow.model.spatial import is_rotation
 Array = NDArray[np.float64]
 
 _FLIP = np.diag([1.0, -1.0, -1.0])
-"""``ᵗR_p*``: z_p = −z_tag, x_p = x_tag (the platform frame's z points down, DESIGN.md §1)."""
+"""``ᵗR_p*``: z_p = −z_tag, x_p = x_tag (the platform frame's z points down, docs/design.md §1)."""
 
 _WAYPOINT_SLACK = 1e-9
 """Fraction of a period by which a time may fall short of a waypoint time and still count

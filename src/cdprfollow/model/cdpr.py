@@ -5,7 +5,7 @@ ref. [20]): cable *i* runs straight from its exit point ``a_i`` (a pulley, fixed
 anchor ``b_i`` (fixed on the platform, in F_p). Everything is quasi-static; there are no
 dynamics here.
 
-Conventions (DESIGN.md §1):
+Conventions (docs/design.md §1):
 
 * poses are ``T_wp`` (4×4, F_p → F_w); F_w has z up, F_p has its origin at the centre of the
   platform's bottom face and **z_p pointing down**, so the level pose has

@@ -1,7 +1,7 @@
 """Built-in robots.
 
 ``acrobot`` is the 8-cable suspended CDPR of the paper (ACROBOT, IRT Jules Verne; Rousseau
-et al., ICRA 2023, §III-A). Provenance of its numbers (DESIGN.md §3):
+et al., ICRA 2023, §III-A). Provenance of its numbers (docs/design.md §3):
 
 ============================  ==============================================================
 exit points                   CASPR model library (published), F_w, m

@@ -1,6 +1,6 @@
 """SO(3) and SE(3) on plain numpy arrays.
 
-Conventions (DESIGN.md §1):
+Conventions (docs/design.md §1):
 
 * rotations are 3×3 orthonormal matrices, poses 4×4 homogeneous matrices ``T_ab`` that map
   coordinates in frame *b* to frame *a* (``p_a = T_ab @ p_b``);
@@ -108,7 +108,7 @@ def l_theta_u(theta_u_vec: ArrayLike) -> Array:
     """Interaction matrix of θu: ``d(θu)/dt = L_θu ω``.
 
     For θu of the rotation ``*R`` (desired to current) and ω the angular velocity of the
-    current frame expressed in the current frame (ViSP's form, DESIGN.md §2)::
+    current frame expressed in the current frame (ViSP's form, docs/design.md §2)::
 
         L_θu = I + (θ/2)[u]× + (1 − sinc θ / sinc²(θ/2)) [u]²×
 

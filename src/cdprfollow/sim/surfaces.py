@@ -10,7 +10,7 @@ grid) its height is ``-inf``, so that it never wins in a :class:`Composite` (the
 
 Conventions shared by all surfaces:
 
-* lengths in metres, curvatures in 1/m, F_w with z up (DESIGN.md §1);
+* lengths in metres, curvatures in 1/m, F_w with z up (docs/design.md §1);
 * :meth:`Surface.normal` is the unit *outward* normal (up, away from the material),
   ``(-h_x, -h_y, 1) / ‖·‖`` — the paper's ``n_T`` points the other way (along the beam,
   eq. 1–2), callers flip it when they need it;

@@ -1,6 +1,6 @@
 """Build a run from a scenario, run it, and write its outputs.
 
-Truth and belief are built apart (DESIGN.md §4): the *world* gets the true robot (nominal
+Truth and belief are built apart (docs/design.md §4): the *world* gets the true robot (nominal
 geometry plus drawn errors), the true surface, the sensors with their drawn offsets and the
 camera with its drawn biases; the *controller* gets the nominal robot, the nominal sensor
 layout and the nominal tag mounting, and nothing else.
@@ -44,7 +44,7 @@ from cdprfollow.sim.world import Camera, Rates, World, simulate
 from cdprfollow.sim.surfaces import Plane, Surface, fuselage_scene
 
 LEVEL = np.diag([1.0, -1.0, -1.0])
-"""ʷR_p of a level platform (z_p down, DESIGN.md §1)."""
+"""ʷR_p of a level platform (z_p down, docs/design.md §1)."""
 
 REAL_TIME_TARGETS = {"kinematic": 50.0, "elastic": 50.0, "mujoco": 20.0}
 """Real-time factor each plant must reach (the outcome check "speed"): the MuJoCo plant runs
@@ -488,7 +488,7 @@ def report_notes(s: Scenario, metrics: dict[str, Any] | None = None) -> list[str
          "with the drawn calibration errors, and the reference-tag chain into F_w "
          "(cdprfollow.sim.sensors.rendered)." if s.camera.model == "rendered" else
          "Camera: statistical model with per-run biases that do not cancel between the "
-         "platform tag and the target tag (DESIGN.md §5)."),
+         "platform tag and the target tag (docs/design.md §5)."),
         "Distance errors are against ground truth (true beams on the true surface); the "
         "floors are what the drawn calibration offsets alone impose.",
     ] + safety_notes(s, m)

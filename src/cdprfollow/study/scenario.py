@@ -68,7 +68,7 @@ class RobotErrors:
 class RobotConfig:
     """The CDPR: geometry from a preset, mass properties, cables."""
 
-    preset: Literal["acrobot"] = _f("acrobot", "-", "built-in geometry (DESIGN.md §3: ACROBOT "
+    preset: Literal["acrobot"] = _f("acrobot", "-", "built-in geometry (docs/design.md §3: ACROBOT "
                                     "exit points, anchors on the paper's 0.18×0.18×0.15 m "
                                     "platform)", "derived")
     mass: float = _f(5.0, "kg", "platform mass (not published: a few kg for an aluminium "

@@ -16,7 +16,7 @@ class ElasticPlant(WinchPlant):
     static equilibrium of the elastic cables (tension ``EA (l − L0)/L0``, pulling only) and
     gravity (:meth:`Cdpr.elastic_equilibrium`), warm-started from the previous pose. With 8
     cables for 6 DoF, a command that is not compatible with the true geometry changes the
-    internal tensions (self-stress) instead of the pose (DESIGN.md §2, over-constraint).
+    internal tensions (self-stress) instead of the pose (docs/design.md §2, over-constraint).
 
     Args:
         robot: the true robot.

@@ -6,7 +6,7 @@ platform (MP). Its position accuracy is σ_v ≈ 70 mm, worst along the optical 
 platform position it reports in the target frame F_t is off by ≈ (35, 50, 36) mm (Fig. 8).
 
 Most of that error is *bias*, and most of the bias does not cancel between the platform tag
-and the target tag (DESIGN.md §5). This module draws, once per run, the errors of a real
+and the target tag (docs/design.md §5). This module draws, once per run, the errors of a real
 calibrated camera and applies them, in closed form, to the true tag poses:
 
 * **Extrinsic** ``δT_ext`` (the camera pose comes from a reference tag measured offline):

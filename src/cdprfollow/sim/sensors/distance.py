@@ -26,7 +26,7 @@ Beam models:
   function of the pose on each side; the rings catch nearer echoes from other surface pieces
   (the panel entering the cone at the crease, the dip of s1 in the paper's Fig. 6) to the
   sampling's angular resolution. Because the echo comes along the surface normal, the lever
-  term ``s_i n_S`` of eq. (2) drops out of this sensor's interaction matrix (DESIGN.md §2).
+  term ``s_i n_S`` of eq. (2) drops out of this sensor's interaction matrix (docs/design.md §2).
 
 Out of range or no echo gives NaN ("no reading"), never a number.
 """
