@@ -535,7 +535,7 @@ class SurfaceFollowingController:
             phase = "degraded"
         desired = spatial.make_pose(waypoint.rotation, waypoint.position)
 
-        _, _, u_p = self.robot._cables(pose[:3, :3], pose[:3, 3])  # pose built here: no check
+        _, u_p = self.robot.cable_directions(pose[:3, :3], pose[:3, 3])  # pose built here
         a = self._forward_jacobian(u_p)
         # One SVD of Â gives both its truncated pseudo-inverse and ker(Âᵀ).
         uu, sv, vt, info = _dgesvd(a, full_matrices=1)

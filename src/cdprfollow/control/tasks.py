@@ -341,16 +341,7 @@ class DistanceTask:
 
 
 def _pose(func: str, name: str, value: ArrayLike) -> Array:
-    t = np.asarray(value, dtype=float)
-    if t.shape != (4, 4) or not np.isfinite(t).all():
-        raise ModelError(f"{func}: {name} must be a finite 4×4 homogeneous pose, got shape "
-                         f"{t.shape}")
-    if abs(t[3, 0]) + abs(t[3, 1]) + abs(t[3, 2]) + abs(t[3, 3] - 1.0) > 1e-8:
-        raise ModelError(f"{func}: {name} must have last row (0, 0, 0, 1), got {t[3].tolist()}")
-    if not spatial.is_rotation(t[:3, :3], tol=1e-6):
-        raise ModelError(f"{func}: the rotation block of {name} is not a rotation matrix "
-                         f"(orthonormal, det +1, within 1e-6)")
-    return t
+    return spatial.check_pose(f"{func}: {name}", value)
 
 
 class PoseTask:

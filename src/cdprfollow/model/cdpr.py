@@ -43,6 +43,7 @@ from scipy.linalg.lapack import dpotrs as _dpotrs
 from scipy.optimize import linprog
 
 from cdprfollow.errors import ConvergenceError, InfeasibleError, ModelError
+from cdprfollow.model import spatial
 
 Array = NDArray[np.float64]
 
@@ -50,7 +51,6 @@ _EPS = float(np.finfo(float).eps)
 _ONES3 = np.ones(3)
 _COINCIDENT_M = 1e-9
 """Two exit points (or two anchors) closer than this (m) are treated as the same point."""
-_ROTATION_TOL = 1e-6
 """Largest accepted ``max |RᵀR − I|`` of a pose given by a caller."""
 _MAX_STEP_M = 0.1
 """Newton / Gauss–Newton step limit on the translation (m)."""
@@ -120,43 +120,6 @@ def _check_vector(name: str, value: ArrayLike, n: int, unit: str) -> Array:
     return arr
 
 
-def _check_pose(name: str, pose: ArrayLike) -> Array:
-    t = np.asarray(pose, dtype=float)
-    if t.shape != (4, 4):
-        raise ModelError(f"{name}: expected a 4×4 homogeneous pose T_wp, got shape {t.shape}")
-    (r0, r1, r2) = t[:3, :3].tolist()
-    vals = r0 + r1 + r2 + t[:3, 3].tolist()
-    if not all(map(math.isfinite, vals)):
-        raise ModelError(f"{name}: the pose must be finite, got {t.tolist()}")
-    if t[3].tolist() != [0.0, 0.0, 0.0, 1.0]:
-        raise ModelError(
-            f"{name}: the last row of a homogeneous pose must be (0, 0, 0, 1), got "
-            f"{t[3].tolist()}"
-        )
-    # Columns c_j of R: RᵀR = I ⇔ the Gram matrix of the columns is I.
-    c0 = (r0[0], r1[0], r2[0])
-    c1 = (r0[1], r1[1], r2[1])
-    c2 = (r0[2], r1[2], r2[2])
-    gram = (
-        abs(c0[0] * c0[0] + c0[1] * c0[1] + c0[2] * c0[2] - 1.0),
-        abs(c1[0] * c1[0] + c1[1] * c1[1] + c1[2] * c1[2] - 1.0),
-        abs(c2[0] * c2[0] + c2[1] * c2[1] + c2[2] * c2[2] - 1.0),
-        abs(c0[0] * c1[0] + c0[1] * c1[1] + c0[2] * c1[2]),
-        abs(c0[0] * c2[0] + c0[1] * c2[1] + c0[2] * c2[2]),
-        abs(c1[0] * c2[0] + c1[1] * c2[1] + c1[2] * c2[2]),
-    )
-    err = max(gram)
-    det = (
-        c2[0] * (c0[1] * c1[2] - c0[2] * c1[1])
-        + c2[1] * (c0[2] * c1[0] - c0[0] * c1[2])
-        + c2[2] * (c0[0] * c1[1] - c0[1] * c1[0])
-    )
-    if err > _ROTATION_TOL or det < 0.0:
-        raise ModelError(
-            f"{name}: the rotation block must be a rotation matrix (max |RᵀR − I| ≤ "
-            f"{_ROTATION_TOL}, det = +1); got max |RᵀR − I| = {err:.3g}, det = {det:.6g}"
-        )
-    return t
 
 
 def _exp_step(pose: Array, delta: Array) -> Array:
@@ -452,6 +415,26 @@ class Cdpr:
             )
         return e, lengths, d / lengths[:, None]
 
+    def cable_directions(self, rotation: Array, position: Array) -> tuple[Array, Array]:
+        """Lengths and unit directions in F_p at ``(ʷR_p, ʷp)``, without checking the pose.
+
+        For a caller that builds the pose itself every tick (the controller, from the
+        camera's estimate): ``rotation`` must already be a rotation matrix. Otherwise use
+        :meth:`inverse_kinematics`, which checks.
+
+        Args:
+            rotation: ʷR_p (3×3).
+            position: ʷp, the origin of F_p in F_w (m).
+
+        Returns:
+            ``(lengths, u_p)``: lengths (m,) in m and unit vectors (m, 3) in F_p.
+
+        Raises:
+            ModelError: an anchor on its exit point (undefined direction).
+        """
+        _, lengths, u = self._cables(rotation, position)
+        return lengths, u
+
     def _rows(self, u: Array) -> Array:
         """The matrix A of eq. (14) from the unit vectors u_i in F_p."""
         return (self._row_map @ u.ravel()).reshape(-1, 6)
@@ -466,7 +449,7 @@ class Cdpr:
             ``(lengths, u_w)``: lengths (m,) in m, and unit vectors (m, 3) from each exit point
             to its anchor, in F_w.
         """
-        t = _check_pose("Cdpr.cable_vectors: T_wp", T_wp)
+        t = spatial.check_pose("Cdpr.cable_vectors: T_wp", T_wp)
         r = t[:3, :3]
         _, lengths, u = self._cables(r, t[:3, 3])
         return lengths, u @ r.T
@@ -481,7 +464,7 @@ class Cdpr:
             ``(lengths, u_p)``: lengths (m,) in m, and unit vectors (m, 3) from each exit point
             to its anchor, expressed in F_p.
         """
-        t = _check_pose("Cdpr.inverse_kinematics: T_wp", T_wp)
+        t = spatial.check_pose("Cdpr.inverse_kinematics: T_wp", T_wp)
         _, lengths, u = self._cables(t[:3, :3], t[:3, 3])
         return lengths, u
 
@@ -534,7 +517,7 @@ class Cdpr:
             raise ModelError(
                 f"Cdpr.forward_kinematics: lengths must be > 0 m, got {target.tolist()}"
             )
-        pose = _check_pose("Cdpr.forward_kinematics: initial_pose", initial_pose).copy()
+        pose = spatial.check_pose("Cdpr.forward_kinematics: initial_pose", initial_pose).copy()
         rho = self._radius
         scale = np.array([1.0, 1.0, 1.0, rho, rho, rho])
         _, l_cur, u = self._cables(pose[:3, :3], pose[:3, 3])
@@ -588,7 +571,7 @@ class Cdpr:
         Returns:
             ``(f, m)``, shape (6,), N and N·m.
         """
-        t = _check_pose("Cdpr.gravity_wrench: T_wp", T_wp)
+        t = spatial.check_pose("Cdpr.gravity_wrench: T_wp", T_wp)
         f = self._weight_w @ t[:3, :3]  # Rᵀ (m g)
         return np.concatenate([f, self._com_skew @ f])
 
@@ -786,7 +769,7 @@ class Cdpr:
         Returns:
             ``W t + gravity_wrench``, shape (6,), N and N·m.
         """
-        t = _check_pose("Cdpr.net_wrench: T_wp", T_wp)
+        t = spatial.check_pose("Cdpr.net_wrench: T_wp", T_wp)
         l0 = self._check_unstretched("Cdpr.net_wrench", unstretched_lengths)
         self._cables(t[:3, :3], t[:3, 3])  # rejects a zero-length cable
         w, _ = self._elastic_eval(t, l0, self.stiffness / l0)
@@ -806,7 +789,7 @@ class Cdpr:
         Returns:
             K, shape (6, 6); blocks in N/m, N and N·m/rad.
         """
-        t = _check_pose("Cdpr.stiffness_matrix: T_wp", T_wp)
+        t = spatial.check_pose("Cdpr.stiffness_matrix: T_wp", T_wp)
         l0 = self._check_unstretched("Cdpr.stiffness_matrix", unstretched_lengths)
         self._cables(t[:3, :3], t[:3, 3])  # rejects a zero-length cable
         _, state = self._elastic_eval(t, l0, self.stiffness / l0)
@@ -850,7 +833,7 @@ class Cdpr:
                 platform to hang from them).
         """
         l0 = self._check_unstretched("Cdpr.elastic_equilibrium", unstretched_lengths)
-        pose = _check_pose("Cdpr.elastic_equilibrium: initial_pose", initial_pose)
+        pose = spatial.check_pose("Cdpr.elastic_equilibrium: initial_pose", initial_pose)
         k = self.stiffness / l0
         rho2 = self._radius * self._radius
         w, state = self._elastic_eval(pose, l0, k)

@@ -19,6 +19,8 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from cdprfollow.errors import ModelError
+
 Array = NDArray[np.float64]
 
 _SMALL = 1e-8
@@ -295,3 +297,61 @@ def rotation_from_quaternion(q: ArrayLike) -> Array:
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
     ])
+
+
+ROTATION_TOL = 1e-6
+"""Tolerance of :func:`check_pose` on ``max |RᵀR − I|``."""
+
+
+def check_pose(name: str, pose: ArrayLike, tol: float = ROTATION_TOL) -> Array:
+    """A validated homogeneous pose: the one pose check of the package.
+
+    Args:
+        name: what the pose is, for the error message (``"Cdpr.jacobian: T_wp"``, a
+            scenario field).
+        pose: a 4×4 homogeneous matrix.
+        tol: tolerance on ``max |RᵀR − I|``.
+
+    Returns:
+        ``pose`` as a float array (not copied when it already is one).
+
+    Raises:
+        ModelError: not 4×4, not finite, a last row other than (0, 0, 0, 1), or a rotation
+            block that is not a rotation (orthonormal, det +1, within ``tol``).
+    """
+    t = np.asarray(pose, dtype=float)
+    if t.shape != (4, 4):
+        raise ModelError(f"{name}: expected a 4×4 homogeneous pose, got shape {t.shape}")
+    (r0, r1, r2) = t[:3, :3].tolist()
+    vals = r0 + r1 + r2 + t[:3, 3].tolist()
+    if not all(map(math.isfinite, vals)):
+        raise ModelError(f"{name}: the pose must be finite, got {t.tolist()}")
+    if t[3].tolist() != [0.0, 0.0, 0.0, 1.0]:
+        raise ModelError(
+            f"{name}: the last row of a homogeneous pose must be (0, 0, 0, 1), got "
+            f"{t[3].tolist()}"
+        )
+    # Columns c_j of R: RᵀR = I ⇔ the Gram matrix of the columns is I.
+    c0 = (r0[0], r1[0], r2[0])
+    c1 = (r0[1], r1[1], r2[1])
+    c2 = (r0[2], r1[2], r2[2])
+    gram = (
+        abs(c0[0] * c0[0] + c0[1] * c0[1] + c0[2] * c0[2] - 1.0),
+        abs(c1[0] * c1[0] + c1[1] * c1[1] + c1[2] * c1[2] - 1.0),
+        abs(c2[0] * c2[0] + c2[1] * c2[1] + c2[2] * c2[2] - 1.0),
+        abs(c0[0] * c1[0] + c0[1] * c1[1] + c0[2] * c1[2]),
+        abs(c0[0] * c2[0] + c0[1] * c2[1] + c0[2] * c2[2]),
+        abs(c1[0] * c2[0] + c1[1] * c2[1] + c1[2] * c2[2]),
+    )
+    err = max(gram)
+    det = (
+        c2[0] * (c0[1] * c1[2] - c0[2] * c1[1])
+        + c2[1] * (c0[2] * c1[0] - c0[0] * c1[2])
+        + c2[2] * (c0[0] * c1[1] - c0[1] * c1[0])
+    )
+    if err > tol or det < 0.0:
+        raise ModelError(
+            f"{name}: the rotation block must be a rotation matrix (max |RᵀR − I| ≤ "
+            f"{tol:g}, det = +1); got max |RᵀR − I| = {err:.3g}, det = {det:.6g}"
+        )
+    return t

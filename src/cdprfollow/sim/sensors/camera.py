@@ -67,6 +67,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from cdprfollow.errors import ModelError
+from cdprfollow.model import spatial
 from cdprfollow.model.spatial import is_rotation, make_pose, se3_inv, so3_exp
 
 Array = NDArray[np.float64]
@@ -89,14 +90,7 @@ def _readonly(a: ArrayLike) -> Array:
 
 
 def _check_pose(name: str, pose: ArrayLike) -> Array:
-    p = np.array(pose, dtype=float)
-    if p.shape != (4, 4) or not np.all(np.isfinite(p)):
-        raise ModelError(f"{name} must be a finite 4×4 homogeneous pose, got {pose!r}")
-    if not is_rotation(p[:3, :3], tol=1e-6) or not np.allclose(p[3], [0.0, 0.0, 0.0, 1.0]):
-        raise ModelError(
-            f"{name} must be a homogeneous pose (rotation block orthonormal with det +1 "
-            f"within 1e-6, last row 0 0 0 1), got {pose!r}"
-        )
+    p = np.array(spatial.check_pose(name, pose), dtype=float)
     p.setflags(write=False)
     return p
 

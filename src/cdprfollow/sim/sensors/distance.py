@@ -40,6 +40,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from cdprfollow.errors import ModelError
+from cdprfollow.model import spatial
 from cdprfollow.sim.surfaces import Surface
 
 Array = NDArray[np.float64]
@@ -171,23 +172,6 @@ def _cone_directions(axis: Array, half_angle: float, rings: int) -> Array:
     return out / np.linalg.norm(out, axis=1, keepdims=True)
 
 
-_EYE3 = np.eye(3)
-
-
-def _check_pose(pose: ArrayLike) -> Array:
-    t = np.asarray(pose, dtype=float)
-    if t.shape != (4, 4):
-        raise ModelError(f"pose must be a 4×4 homogeneous matrix T_wp, got shape {t.shape}")
-    r = t[:3, :3]
-    (a, b, c), (d, e, f), (g, h, i) = r.tolist()
-    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
-    if not (np.abs(r.T @ r - _EYE3).max() <= 1e-6 and det > 0.0):
-        raise ModelError(
-            "pose: the 3×3 block of T_wp must be a finite rotation (orthonormal, det +1)"
-        )
-    if not np.isfinite(t[:3, 3]).all() or t[3].tolist() != [0.0, 0.0, 0.0, 1.0]:
-        raise ModelError("pose: T_wp needs a finite translation and a last row (0, 0, 0, 1)")
-    return t
 
 
 class DistanceSensorArray:
@@ -325,7 +309,7 @@ class DistanceSensorArray:
         """Nearest-echo distances (m, inf when none) and the F_w points they come from."""
         if not isinstance(surface, Surface):
             raise ModelError(f"surface must be a Surface, got {type(surface).__name__}")
-        t_wp = _check_pose(pose)
+        t_wp = spatial.check_pose("pose", pose)
         r, p = t_wp[:3, :3], t_wp[:3, 3]
         origins = self._pos @ r.T + p  # (n, 3)
         dirs = self._dirs @ r.T  # (m, 3)
