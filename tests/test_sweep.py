@@ -140,7 +140,8 @@ def test_unreachable_scheduler_is_one_line_error(tmp_path, capsys, monkeypatch) 
     assert len(err) == 1 and "cannot connect" in err[0]
 
 
-def test_progress_line_on_a_terminal_only(monkeypatch, capsys) -> None:
+def test_progress_line_on_a_terminal_only(monkeypatch) -> None:
+    """The bar follows stderr (where it is drawn): ``sweep … > file`` still shows it."""
     import io
     import sys
 
@@ -151,20 +152,24 @@ def test_progress_line_on_a_terminal_only(monkeypatch, capsys) -> None:
             return True
 
     monkeypatch.delenv("CI", raising=False)
-    monkeypatch.setattr(sys, "stdout", Tty())
+    monkeypatch.setattr(sys, "stdout", io.StringIO())       # stdout redirected to a file
+    tty = Tty()
+    monkeypatch.setattr(sys, "stderr", tty)
     bar = _progress(4, 1, "sweep")
     bar.update(1)
     bar.update(1, failed=True)
     bar.close()
-    err = capsys.readouterr().err
-    assert "3/4 runs, 1 failed" in err and err.endswith("\n")
+    assert "3/4 runs, 1 failed" in tty.getvalue() and tty.getvalue().endswith("\n")
     monkeypatch.setenv("CI", "true")
+    quiet = Tty()
+    monkeypatch.setattr(sys, "stderr", quiet)
     bar = _progress(4, 0, "sweep")
     bar.update(1)
     bar.close()
-    monkeypatch.setattr(sys, "stdout", io.StringIO())       # not a terminal
     monkeypatch.delenv("CI")
+    piped = io.StringIO()                                   # stderr not a terminal
+    monkeypatch.setattr(sys, "stderr", piped)
     bar = _progress(4, 0, "sweep")
     bar.update(1)
     bar.close()
-    assert capsys.readouterr().err == ""
+    assert quiet.getvalue() == "" and piped.getvalue() == ""

@@ -67,6 +67,7 @@ _EXPORTS: dict[str, str] = {
     "ConvergenceError": "errors",
     "InfeasibleError": "errors",
     "RunInterrupted": "errors",
+    "OutputError": "errors",
 }
 
 __all__ = ["__version__", *_EXPORTS]
@@ -93,7 +94,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the same names, imported eagerl
     from cdprfollow.control.controller import (ControllerConfig, ControlOutput, Measurements,
                                        SurfaceFollowingController)
     from cdprfollow.errors import (CdprFollowError, ConvergenceError, InfeasibleError,
-                                   ModelError, RunInterrupted, ScenarioError)
+                                   ModelError, OutputError, RunInterrupted, ScenarioError)
     from cdprfollow.study.experiment import RunResult, build_experiment, run_experiment
     from cdprfollow.sim.faults import FaultSpec
     from cdprfollow.viz.foxglove_log import write_run_mcap

@@ -30,6 +30,11 @@ class InfeasibleError(CdprFollowError, RuntimeError):
     """A pose or path cannot be held with cable tensions within their limits."""
 
 
+class OutputError(CdprFollowError, OSError):
+    """An output directory cannot be used: another process writes there, it is not a
+    directory, or it cannot be written (the message names the directory and what to do)."""
+
+
 class RunInterrupted(KeyboardInterrupt):
     """A run was stopped by SIGINT or SIGTERM; what it had written is kept.
 

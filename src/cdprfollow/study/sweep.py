@@ -22,6 +22,8 @@ numerical failure, a non-feasible pose) is recorded as an ``error`` row and the 
 from __future__ import annotations
 
 import csv
+import hashlib
+import io
 import itertools
 import json
 import math
@@ -38,10 +40,14 @@ from typing import Any
 import numpy as np
 
 from cdprfollow.errors import CdprFollowError
+from cdprfollow.study import rundir
 from cdprfollow.study.files import write_text_atomic
 
 CONNECT_TIMEOUT = "10s"
 """How long ``--scheduler`` waits for the Dask scheduler to answer."""
+
+DASK_RETRIES = 2
+"""How many times a Dask run whose worker was lost is submitted again."""
 
 
 class SweepError(CdprFollowError, ValueError):
@@ -197,11 +203,39 @@ def grid_points(grid: dict[str, list[str]], seeds: Sequence[int]) -> list[Point]
 
 
 def read_rows(path: Path) -> list[dict[str, str]]:
-    """Rows of a results CSV (empty list if it does not exist)."""
-    if not path.exists():
-        return []
-    with path.open(newline="", encoding="utf-8") as fh:
-        return list(csv.DictReader(fh))
+    """Rows of a results CSV (empty list if it does not exist).
+
+    Raises:
+        SweepError: the file is not a results CSV (not UTF-8 text, no ``run_id`` column, a row
+            with more cells than the header).
+    """
+    return _read_table(Path(path))[1]
+
+
+def _read_table(path: Path) -> tuple[list[str] | None, list[dict[str, str]]]:
+    """(header, rows) of a results CSV, validated; (None, []) for a missing or empty file."""
+    if not path.exists() or path.stat().st_size == 0:
+        return None, []
+    try:
+        with path.open(newline="", encoding="utf-8") as fh:
+            reader = csv.reader(fh)
+            header = next(reader, None)
+            body = list(reader)
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise SweepError(f"{path}: not a results CSV ({exc}); move it away or choose another "
+                         f"directory") from None
+    if not header or "run_id" not in header or "status" not in header:
+        raise SweepError(f"{path}: not a results CSV (its header has no run_id/status "
+                         f"column); move it away or choose another directory")
+    rows = []
+    for number, cells in enumerate(body, start=2):
+        if not cells:
+            continue
+        if len(cells) != len(header):
+            raise SweepError(f"{path}, line {number}: {len(cells)} cells for {len(header)} "
+                             f"columns; the file is damaged (move it away to start anew)")
+        rows.append(dict(zip(header, cells)))
+    return header, rows
 
 
 def _drop_partial_line(path: Path) -> None:
@@ -212,52 +246,42 @@ def _drop_partial_line(path: Path) -> None:
 
 
 class _ResultsWriter:
-    """Appends rows to the results CSV, one flushed line per run.
+    """Writes each run's row to the results CSV as soon as it is done.
 
-    The header is fixed by the first successful run (metric keys are the same for every
-    run); error rows that arrive before it are held back until then.
+    A row is appended (one flushed line) when the header already has its columns and its run
+    id is new. Otherwise — the first row, an ``ok`` row after error rows only (which carry
+    five columns), a point run again by ``--retry-failed`` — the whole file is rewritten
+    atomically with the union of the columns and the run's old row replaced, so no metric is
+    dropped and no run id appears twice.
     """
 
     def __init__(self, path: Path, grid_keys: list[str]) -> None:
         self.path = path
-        self.grid_keys = grid_keys
-        self.header: list[str] | None = None
-        if path.exists() and path.stat().st_size > 0:
-            _drop_partial_line(path)
-            with path.open(newline="", encoding="utf-8") as fh:
-                self.header = next(csv.reader(fh), None)
-        self._pending: list[dict[str, Any]] = []
+        self.lead = ["run_id", *grid_keys, "seed", "status", "error"]
+        self.header, self.rows = _read_table(path)
 
     def write(self, row: dict[str, Any]) -> None:
-        if self.header is None:
-            if row.get("status") != "ok":
-                self._pending.append(row)
-                return
-            lead = ["run_id", *self.grid_keys, "seed", "status", "error"]
-            self.header = lead + sorted(k for k in row if k not in lead)
-            with self.path.open("w", newline="", encoding="utf-8") as fh:
-                csv.writer(fh).writerow(self.header)
-            pending, self._pending = self._pending, []
-            for r in pending:
-                self._append(r)
-        self._append(row)
-
-    def _append(self, row: dict[str, Any]) -> None:
-        assert self.header is not None
-        with self.path.open("a", newline="", encoding="utf-8") as fh:
-            w = csv.DictWriter(fh, fieldnames=self.header, extrasaction="ignore")
-            w.writerow({k: _cell(v) for k, v in row.items()})
-            fh.flush()
+        cells = {k: _cell(v) for k, v in row.items()}
+        known = self.header is not None and set(cells) <= set(self.header)
+        fresh = all(r.get("run_id") != cells["run_id"] for r in self.rows)
+        if known and fresh:
+            assert self.header is not None
+            self.rows.append(cells)
+            with self.path.open("a", newline="", encoding="utf-8") as fh:
+                csv.DictWriter(fh, fieldnames=self.header, restval="").writerow(cells)
+                fh.flush()
+            return
+        self.rows = [r for r in self.rows if r.get("run_id") != cells["run_id"]] + [cells]
+        columns = set().union(*self.rows) | set(self.header or ())
+        self.header = self.lead + sorted(columns - set(self.lead))
+        text = io.StringIO()
+        w = csv.DictWriter(text, fieldnames=self.header, restval="")
+        w.writeheader()
+        w.writerows(self.rows)
+        write_text_atomic(self.path, text.getvalue())
 
     def close(self) -> None:
-        if self._pending:
-            if self.header is None:
-                self.header = ["run_id", *self.grid_keys, "seed", "status", "error"]
-                with self.path.open("w", newline="", encoding="utf-8") as fh:
-                    csv.writer(fh).writerow(self.header)
-            pending, self._pending = self._pending, []
-            for r in pending:
-                self._append(r)
+        """Nothing is held back: every row is on disk when :meth:`write` returns."""
 
 
 def _cell(v: Any) -> Any:
@@ -316,9 +340,26 @@ def _clock(seconds: float) -> str:
 
 
 def _progress(total: int, initial: int, label: str) -> _Progress:
-    """A progress line on a terminal; silent when stdout is not a TTY or CI is set."""
-    quiet = (not sys.stdout.isatty()) or os.environ.get("CI", "").lower() in ("1", "true", "yes")
+    """A progress line on stderr when it is a terminal; silent otherwise or when CI is set."""
+    quiet = (not sys.stderr.isatty()) or os.environ.get("CI", "").lower() in ("1", "true", "yes")
     return _Progress(total, initial, label, enabled=not quiet)
+
+
+def _watch_parent(parent: int, period: float = 0.5) -> None:
+    """Worker initializer: end this worker when its parent process is gone.
+
+    A pool's workers are not killed with the sweep's process (SIGKILL cannot be caught); each
+    worker polls its parent id and exits when it changes (the worker was re-parented).
+    """
+    import threading
+
+    def watch() -> None:
+        while True:
+            if os.getppid() != parent:
+                os._exit(1)
+            time.sleep(period)
+
+    threading.Thread(target=watch, name="cdpr-follow-parent-watch", daemon=True).start()
 
 
 def _run_local(jobs: list[tuple[Point, dict[str, Any]]], workers: int
@@ -329,15 +370,21 @@ def _run_local(jobs: list[tuple[Point, dict[str, Any]]], workers: int
         return
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=_watch_parent,
+                               initargs=(os.getpid(),))
+    try:
         futures = {pool.submit(run_point, data): point for point, data in jobs}
-        try:
-            for fut in as_completed(futures):
-                yield futures[fut], fut.result()
-        except BaseException:
-            for fut in futures:
-                fut.cancel()
-            raise
+        for fut in as_completed(futures):
+            yield futures[fut], fut.result()
+    except BaseException:
+        # an interrupted sweep: drop what is queued and stop the runs in progress
+        processes = list(getattr(pool, "_processes", {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for proc in processes:
+            proc.terminate()
+        raise
+    else:
+        pool.shutdown(wait=True)
 
 
 def _run_dask(jobs: list[tuple[Point, dict[str, Any]]], address: str
@@ -349,13 +396,15 @@ def _run_dask(jobs: list[tuple[Point, dict[str, Any]]], address: str
                          "'cdpr-follow[sweep]'") from None
     try:
         client = Client(address, timeout=CONNECT_TIMEOUT)
-    except (OSError, TimeoutError) as exc:
-        raise SweepError(f"--scheduler {address}: cannot connect ({exc})") from None
+    except Exception as exc:  # noqa: BLE001 — a bad address or an unreachable scheduler
+        raise SweepError(f"--scheduler {address}: cannot connect "
+                         f"({type(exc).__name__}: {exc})".replace("\n", " ")) from None
     try:
         futures = {}
         for point, data in jobs:
+            # a worker lost mid-run is retried elsewhere instead of giving an error row
             fut = client.submit(run_point, data, key=f"cdpr-follow-{point.run_id}-{time.time_ns()}",
-                                pure=False)
+                                pure=False, retries=DASK_RETRIES)
             futures[fut] = point
         for fut in as_completed(list(futures)):
             point = futures[fut]
@@ -411,6 +460,10 @@ def run_sweep(scenario: str, grid: dict[str, list[str]], seeds: Sequence[int], o
 
     if not seeds:
         raise SweepError("--seeds: expected at least one seed")
+    if workers is not None and (isinstance(workers, bool) or workers < 1):
+        raise SweepError(f"--workers: expected at least 1, got {workers}")
+    if scheduler is not None and not str(scheduler).strip():
+        raise SweepError("--scheduler: expected an address such as tcp://127.0.0.1:8786")
     overlap = set(grid) & {o.split("=", 1)[0].strip() for o in overrides}
     if overlap:
         raise SweepError(f"--set and --grid both give {', '.join(sorted(overlap))}")
@@ -423,61 +476,85 @@ def run_sweep(scenario: str, grid: dict[str, list[str]], seeds: Sequence[int], o
     # build and validate every point before anything is written or run
     scenarios = {p.run_id: load_scenario(scenario, [*overrides, *p.overrides], seed=p.seed)
                  for p in points}
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise SweepError(f"--out {out}: exists and is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
-    meta = {"scenario": str(scenario), "overrides": list(overrides), "grid": grid}
+    meta = {"scenario": str(scenario), "overrides": list(overrides), "grid": grid,
+            "scenario_sha256": _scenario_digest(load_scenario(scenario, list(overrides)))}
+    with rundir.locked(Path(out)) as out_dir:
+        path = _check_sweep_dir(out_dir, results_name, meta)
+        done = {row.get("run_id", ""): row.get("status", "") for row in read_rows(path)}
+        skip = {rid for rid, st in done.items()
+                if st == "ok" or (st == "error" and not retry_failed)}
+        jobs = [(p, scenarios[p.run_id].to_dict()) for p in points if p.run_id not in skip]
+        writer = _ResultsWriter(path, list(grid))
+        bar = _progress(len(points), len(points) - len(jobs), label)
+        start = time.perf_counter()
+        failed = 0
+        try:
+            if not jobs:
+                rows: Iterator[tuple[Point, dict[str, Any]]] = iter(())
+            elif scheduler:
+                rows = _run_dask(jobs, scheduler)
+            else:
+                rows = _run_local(jobs, workers if workers is not None else (os.cpu_count() or 1))
+            for point, row in rows:
+                full = {"run_id": point.run_id, **dict(point.values), "seed": point.seed, **row}
+                writer.write(full)
+                failed += row.get("status") != "ok"
+                bar.update(1, failed=row.get("status") != "ok")
+                if on_row is not None:
+                    on_row(point, full)
+        finally:
+            writer.close()
+            bar.close()
+    return SweepSummary(path, len(points), len(points) - len(jobs), len(jobs), failed,
+                        time.perf_counter() - start)
+
+
+def _scenario_digest(s: Any) -> str:
+    """SHA-256 of a scenario's content (its validated fields, seed left out).
+
+    Resuming compares content, not the scenario's name or path: an edited TOML file under
+    the same name is another sweep.
+    """
+    data = s.to_dict()
+    data.get("simulation", {}).pop("seed", None)
+    return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def _check_sweep_dir(out: Path, results_name: str, meta: dict[str, Any]) -> Path:
+    """The results path in ``out``, after checking that ``out`` holds no other sweep.
+
+    Writes ``sweep.json`` (the sweep's identity) when the directory holds none.
+
+    Raises:
+        SweepError: another scenario, scenario content, override or grid; a results file
+            without its ``sweep.json``; a damaged ``sweep.json``.
+    """
     meta_path = out / (Path(results_name).stem + ".json" if results_name != "results.csv"
                        else "sweep.json")
     path = out / results_name
     if path.exists() and meta_path.exists():
-        old = json.loads(meta_path.read_text(encoding="utf-8"))
+        try:
+            old = json.loads(meta_path.read_text(encoding="utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise SweepError(f"--out {out}: {meta_path.name} is damaged ({exc}); move the "
+                             f"directory away or choose another") from None
+        if not isinstance(old, dict):
+            raise SweepError(f"--out {out}: {meta_path.name} holds no sweep description; "
+                             f"move the directory away or choose another")
         if {k: old.get(k) for k in meta} != meta:
-            raise SweepError(f"--out {out}: holds a sweep of another scenario or grid "
+            what = "content of the scenario file" if all(
+                old.get(k) == meta[k] for k in meta if k != "scenario_sha256") \
+                else "scenario or grid"
+            raise SweepError(f"--out {out}: holds a sweep of another {what} "
                              f"({old.get('scenario')}, {old.get('grid')}); choose another "
                              f"directory")
     elif path.exists() and path.stat().st_size > 0:
         raise SweepError(f"--out {out}: {results_name} exists without {meta_path.name}; "
                          f"choose another directory")
     write_text_atomic(meta_path, json.dumps(meta, indent=2) + "\n")
-
     if path.exists():
-        _drop_partial_line(path)
-    done: dict[str, str] = {}
-    for row in read_rows(path):
-        done[row.get("run_id", "")] = row.get("status", "")
-    skip = {rid for rid, st in done.items() if st == "ok" or (st == "error" and not retry_failed)}
-
-    jobs = []
-    for p in points:
-        if p.run_id in skip:
-            continue
-        jobs.append((p, scenarios[p.run_id].to_dict()))
-
-    writer = _ResultsWriter(path, list(grid))
-    bar = _progress(len(points), len(points) - len(jobs), label)
-    start = time.perf_counter()
-    failed = 0
-    try:
-        if not jobs:
-            pass
-        elif scheduler:
-            rows = _run_dask(jobs, scheduler)
-        else:
-            rows = _run_local(jobs, workers if workers is not None else (os.cpu_count() or 1))
-        for point, row in (rows if jobs else ()):
-            full = {"run_id": point.run_id, **dict(point.values), "seed": point.seed, **row}
-            writer.write(full)
-            failed += row.get("status") != "ok"
-            bar.update(1, failed=row.get("status") != "ok")
-            if on_row is not None:
-                on_row(point, full)
-    finally:
-        writer.close()
-        bar.close()
-    return SweepSummary(path, len(points), len(points) - len(jobs), len(jobs), failed,
-                        time.perf_counter() - start)
+        _drop_partial_line(path)  # a row cut by a killed process is run again
+    return path
 
 
 def seeds_from(n: int, first: int = 0) -> list[int]:
