@@ -484,8 +484,16 @@ def _convert(value: Any, tp: Any, path: str, meta: dict[str, Any]) -> Any:
     raise ScenarioError(f"{path}: unsupported field type {tp!r}")  # pragma: no cover
 
 
+MAX_LENGTH_M = 1e4
+"""Largest magnitude (m) of any length or position field: no cable robot spans 10 km, and
+a finite absurd value (1e300 m) would overflow the geometry instead of being refused."""
+
+
 def _check_range(value: float, path: str, meta: dict[str, Any]) -> None:
     lo, hi = meta.get("minimum"), meta.get("maximum")
+    if meta.get("unit") == "m" and abs(value) > MAX_LENGTH_M:
+        raise ScenarioError(f"{path}: expected a length within ±{MAX_LENGTH_M:g} m, "
+                            f"got {value:g} m")
     unit = meta.get("unit", "")
     unit = "" if unit in ("-", "1", "") else f" {unit}"
     if lo is not None:
@@ -539,6 +547,7 @@ def _validate_semantics(s: Scenario) -> None:
     vec("tags.mp_position", s.tags.mp_position)
     vec("tags.start.xy", s.tags.start.xy, 2)
     vec("tags.target.xy", s.tags.target.xy, 2)
+    vec("tags.reference.xy", s.tags.reference.xy, 2)
     if s.robot.tension_min + s.robot.tension_margin >= s.robot.tension_max:
         raise ScenarioError(
             f"robot.tension_max: expected more than tension_min + tension_margin = "
@@ -574,17 +583,30 @@ def _validate_semantics(s: Scenario) -> None:
                                 f"got {fault.value:g}")
         if fault.kind == "spike" and fault.value == 0.0:
             raise ScenarioError(f"faults[{i}].value: a spike needs a height ≠ 0 m, got 0")
+        if fault.start >= s.simulation.duration:
+            raise ScenarioError(f"faults[{i}].start: expected less than simulation.duration = "
+                                f"{s.simulation.duration:g} s (the fault would never happen), "
+                                f"got {fault.start:g} s")
     if s.trajectory.start_time >= s.simulation.duration:
         raise ScenarioError(f"trajectory.start_time: expected less than simulation.duration = "
                             f"{s.simulation.duration:g} s, got {s.trajectory.start_time:g} s")
 
 
 def parse_value(text: str) -> Any:
-    """Parse the VALUE of a ``--set KEY=VALUE`` override as TOML (bare words are strings)."""
+    """Parse the VALUE of a ``--set KEY=VALUE`` override as TOML (bare words are strings).
+
+    Raises:
+        ScenarioError: a value nested deeper than any scenario field.
+    """
     try:
-        return tomllib.loads(f"v = {text}")["v"]
+        value = tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         return text
+    except RecursionError:
+        raise ScenarioError(f"--set {text[:40]}…: nested too deeply (no scenario field is "
+                            f"nested more than {MAX_DEPTH} levels)") from None
+    _check_depth([value], "--set value")
+    return value
 
 
 def apply_override(data: dict[str, Any], assignment: str) -> dict[str, Any]:
@@ -621,17 +643,52 @@ def builtin_names() -> list[str]:
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
+MAX_DEPTH = 8
+"""Deepest nesting of tables and arrays a scenario may have (the deepest field has 4)."""
+
+
+def _check_depth(value: Any, label: str) -> None:
+    """Refuse a structure nested deeper than :data:`MAX_DEPTH` (walked without recursion)."""
+    stack = [(value, 1)]
+    while stack:
+        node, depth = stack.pop()
+        children = node.values() if isinstance(node, dict) else node \
+            if isinstance(node, list) else ()
+        for child in children:
+            if isinstance(child, (dict, list)):
+                if depth + 1 > MAX_DEPTH:
+                    raise ScenarioError(f"{label}: nested more than {MAX_DEPTH} levels deep; "
+                                        f"no scenario field is")
+                stack.append((child, depth + 1))
+
+
+def _parse_toml(text: str, label: str) -> dict[str, Any]:
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{label}: malformed TOML: {exc}") from None
+    except RecursionError:
+        raise ScenarioError(f"{label}: nested too deeply to read (no scenario field is "
+                            f"nested more than {MAX_DEPTH} levels)") from None
+    _check_depth(data, label)
+    return data
+
+
 def _read_toml(path: Path | Any, label: str) -> dict[str, Any]:
     try:
-        text = path.read_text(encoding="utf-8")
+        raw = path.read_bytes()
     except FileNotFoundError:
         raise ScenarioError(f"{label}: no such file") from None
+    except IsADirectoryError:
+        raise ScenarioError(f"{label}: is a directory, not a TOML file") from None
     except OSError as exc:
         raise ScenarioError(f"{label}: cannot read ({exc.strerror})") from None
     try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{label}: malformed TOML: {exc}") from None
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{label}: not UTF-8 text (byte {exc.start}: "
+                            f"{raw[exc.start:exc.start + 1]!r}); TOML files are UTF-8") from None
+    return _parse_toml(text, label)
 
 
 def load_scenario(name_or_path: str | Path = "acrobot", overrides: typing.Sequence[str] = (),

@@ -1,0 +1,123 @@
+"""A run's cost, estimated before it starts, and the documented limits it must stay within.
+
+A scenario can ask for a run no machine finishes: ``simulation.duration = 1e9``,
+``control.period = 1e-7`` (a gigabyte of log a minute), ``sensors.period = 1e-9`` (a
+sample queue that does not fit in memory), ``safety.preflight_spacing = 1e-9`` (billions of
+checked waypoints). :func:`estimate` counts what a run will do from the scenario alone —
+control ticks, sensor and camera samples, pre-flight waypoints, the log's size on disk and in
+memory — and :func:`check` refuses, with one line naming the field, a run that exceeds
+:data:`LIMITS`. ``--allow-large`` on the command line (``allow_large=True``) lifts them.
+
+The limits are designed in, not measured: about 100× the paper's run (260 control ticks,
+26 s) in each count, and a log of at most 1 GB.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from cdprfollow.errors import ScenarioError
+
+LIMITS = {
+    "control_ticks": 2_000_000,
+    "sensor_samples": 5_000_000,
+    "camera_samples": 5_000_000,
+    "waypoints": 2_000_000,
+    "preflight_waypoints": 200_000,
+    "log_bytes": 1_000_000_000,
+}
+"""Largest count of each kind a run may need without ``allow_large``."""
+
+_BYTES_PER_CELL = 22
+"""A log cell in ``log.csv``: up to 17 significant digits, sign, exponent, separator."""
+_FIXED_COLUMNS = 60
+"""Columns of a log row that do not scale with the number of sensors or cables."""
+
+
+@dataclass(frozen=True)
+class Budget:
+    """What a run will do, counted before it starts."""
+
+    control_ticks: int
+    sensor_samples: int
+    camera_samples: int
+    waypoints: int
+    preflight_waypoints: int
+    log_bytes: int
+
+    def exceeded(self) -> list[tuple[str, int, int]]:
+        """``(count name, value, limit)`` of every count over its limit."""
+        return [(k, getattr(self, k), lim) for k, lim in LIMITS.items()
+                if getattr(self, k) > lim]
+
+
+def _count(duration: float, period: float) -> int:
+    n = duration / period
+    return int(min(n, 1e18)) + 1 if math.isfinite(n) else 10 ** 18
+
+
+def estimate(s: Any, n_cables: int = 8) -> Budget:
+    """Count a scenario's ticks, samples, waypoints and log size.
+
+    Args:
+        s: a validated :class:`~cdprfollow.study.scenario.Scenario`.
+        n_cables: the robot's number of cables (the log has columns per cable).
+    """
+    duration = s.simulation.duration
+    ticks = _count(duration, s.control.period)
+    n_sensors = len(s.sensors.positions)
+    columns = _FIXED_COLUMNS + 6 * n_sensors + 4 * n_cables
+    path = math.dist(s.tags.start.xy, s.tags.target.xy) + 2.0 * s.safety.preflight_position_margin
+    return Budget(
+        control_ticks=ticks,
+        sensor_samples=_count(duration, s.sensors.period),
+        camera_samples=_count(duration, s.camera.period),
+        waypoints=_count(max(duration - s.trajectory.start_time, 0.0),
+                         s.trajectory.waypoint_period),
+        preflight_waypoints=7 * _count(path, s.safety.preflight_spacing),
+        log_bytes=ticks * columns * _BYTES_PER_CELL,
+    )
+
+
+_FIELDS = {
+    "control_ticks": ("simulation.duration / control.period", "control ticks"),
+    "sensor_samples": ("simulation.duration / sensors.period", "distance samples"),
+    "camera_samples": ("simulation.duration / camera.period", "camera frames"),
+    "waypoints": ("simulation.duration / trajectory.waypoint_period", "waypoints"),
+    "preflight_waypoints": ("safety.preflight_spacing", "pre-flight waypoints"),
+    "log_bytes": ("simulation.duration / control.period", "bytes of log"),
+}
+
+
+def check(s: Any, *, allow_large: bool = False, n_cables: int = 8) -> Budget:
+    """:func:`estimate`, then refuse a run over :data:`LIMITS` unless ``allow_large``.
+
+    Raises:
+        ScenarioError: one line naming the field(s), the count and the limit.
+    """
+    budget = estimate(s, n_cables)
+    over = budget.exceeded()
+    if over and not allow_large:
+        name, value, limit = over[0]
+        fields, what = _FIELDS[name]
+        raise ScenarioError(f"{fields}: the run needs {value:.3g} {what}, more than the limit "
+                            f"of {limit:.3g} (docs/scenario.md, run limits); shorten the run "
+                            f"or pass --allow-large")
+    return budget
+
+
+def check_replay(duration: float, period: float, *, allow_large: bool = False) -> int:
+    """The number of ticks of a replay at ``period`` over ``duration`` s, within the limit.
+
+    Raises:
+        ScenarioError: ``--period`` that gives more ticks than the control-tick limit.
+    """
+    ticks = _count(duration, period)
+    if ticks > LIMITS["control_ticks"] and not allow_large:
+        raise ScenarioError(f"--period {period:g}: the replay needs {ticks:.3g} control ticks "
+                            f"over {duration:g} s, more than the limit of "
+                            f"{LIMITS['control_ticks']:.3g}; pass a longer period or "
+                            f"--allow-large")
+    return ticks

@@ -1,0 +1,92 @@
+"""Bad scenario inputs: one line naming the field, never a traceback; run budgets."""
+
+from __future__ import annotations
+
+import pytest
+
+from cdprfollow import cli
+from cdprfollow.errors import ScenarioError
+from cdprfollow.study import budget
+from cdprfollow.study.scenario import load_scenario
+
+
+def _one_line_error(capsys, argv: list[str]) -> str:
+    code = cli.main(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2, (code, err)
+    assert len(err) == 1 and err[0].startswith("cdpr-follow: error:"), err
+    return err[0]
+
+
+def test_non_utf8_toml(tmp_path, capsys) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_bytes(b'name = "caf\xe9"\n')
+    with pytest.raises(ScenarioError, match="not UTF-8"):
+        load_scenario(str(bad))
+    assert "not UTF-8" in _one_line_error(capsys, ["run", str(bad), "--out",
+                                                   str(tmp_path / "o")])
+
+
+def test_a_directory_is_not_a_scenario(tmp_path) -> None:
+    (tmp_path / "d.toml").mkdir()
+    with pytest.raises(ScenarioError, match="directory"):
+        load_scenario(str(tmp_path / "d.toml"))
+
+
+@pytest.mark.parametrize("depth", [9, 200, 5000])
+def test_deeply_nested_toml_and_set(tmp_path, capsys, depth) -> None:
+    deep = "[" * depth + "1" + "]" * depth
+    f = tmp_path / "deep.toml"
+    f.write_text(f"x = {deep}\n", encoding="utf-8")
+    with pytest.raises(ScenarioError, match="nested"):
+        load_scenario(str(f))
+    with pytest.raises(ScenarioError, match="nested"):
+        load_scenario("acrobot", [f"initial.position={deep}"])
+    assert "nested" in _one_line_error(capsys, ["run", "--set", f"initial.position={deep}",
+                                                "--out", str(tmp_path / "o")])
+
+
+def test_tags_reference_xy_is_length_checked() -> None:
+    with pytest.raises(ScenarioError, match="tags.reference.xy"):
+        load_scenario("acrobot", ["tags.reference.xy=[0.3]"])
+
+
+def test_a_fault_after_the_run_ends_is_refused() -> None:
+    with pytest.raises(ScenarioError, match=r"faults\[0\].start"):
+        load_scenario("acrobot", ["simulation.duration=10",
+                                  'faults=[{kind="no_echo", start=12.0}]'])
+
+
+@pytest.mark.parametrize("override", ["tags.start.xy=[1e300, 0.3]",
+                                      "initial.position=[0.6, 0.37, -1e300]",
+                                      "camera.position=[1e5, 0, 1]"])
+def test_finite_absurd_lengths_are_refused(override) -> None:
+    with pytest.raises(ScenarioError, match="within ±"):
+        load_scenario("acrobot", [override])
+
+
+def test_the_default_run_is_within_budget() -> None:
+    b = budget.check(load_scenario("acrobot"))
+    assert b.control_ticks == 261 and not b.exceeded()
+    assert 0 < b.log_bytes < 10_000_000
+
+
+@pytest.mark.parametrize("override,field", [
+    ("simulation.duration=1e9", "control.period"),
+    ("control.period=1e-7", "control.period"),
+    ("sensors.period=1e-9", "sensors.period"),
+    ("camera.period=1e-9", "camera.period"),
+    ("safety.preflight_spacing=1e-9", "safety.preflight_spacing"),
+])
+def test_runs_over_the_limits_are_refused_before_they_start(tmp_path, capsys, override,
+                                                           field) -> None:
+    s = load_scenario("acrobot", [override])
+    with pytest.raises(ScenarioError, match=field):
+        budget.check(s)
+    assert budget.check(s, allow_large=True).exceeded()
+
+
+def test_replay_period_budget() -> None:
+    assert budget.check_replay(26.0, 0.1) == 261
+    with pytest.raises(ScenarioError, match="--period"):
+        budget.check_replay(26.0, 1e-9)
