@@ -90,3 +90,27 @@ def test_replay_period_budget() -> None:
     assert budget.check_replay(26.0, 0.1) == 261
     with pytest.raises(ScenarioError, match="--period"):
         budget.check_replay(26.0, 1e-9)
+
+
+@pytest.mark.parametrize("args,match", [
+    (["--distances", "0"], "--distances"),
+    (["--distances", "-1"], "--distances"),
+    (["--distances", "nan"], "--distances"),
+    (["--angles", "95"], "--angles"),
+    (["--seeds", "0"], "--seeds"),
+    (["--frames", "0"], "--frames"),
+    (["--models", "pinhole"], "--models"),
+])
+def test_camera_accuracy_bad_grids(tmp_path, capsys, args, match) -> None:
+    line = _one_line_error(capsys, ["camera-accuracy", "--models", "statistical",
+                                    "--out", str(tmp_path / "o"), *args])
+    assert match in line
+
+
+def test_camera_accuracy_out_is_a_file(tmp_path, capsys) -> None:
+    f = tmp_path / "file"
+    f.write_text("x", encoding="utf-8")
+    line = _one_line_error(capsys, ["camera-accuracy", "--models", "statistical", "--seeds",
+                                    "1", "--frames", "1", "--distances", "1", "--angles", "0",
+                                    "--out", str(f)])
+    assert "not a directory" in line

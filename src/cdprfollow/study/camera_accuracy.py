@@ -19,8 +19,10 @@ from typing import Literal, Sequence
 
 import numpy as np
 
-from cdprfollow.sim.sensors.camera import CameraSpec, StatisticalCamera, TagSpec, look_at
+from cdprfollow.errors import ScenarioError
 from cdprfollow.model.spatial import make_pose, rotation_about, so3_log
+from cdprfollow.sim.sensors.camera import CameraSpec, StatisticalCamera, TagSpec, look_at
+from cdprfollow.study import rundir
 
 Model = Literal["statistical", "rendered"]
 
@@ -68,7 +70,13 @@ def measure(model: Model = "statistical", distances: Sequence[float] = (1.0, 1.2
 
     Returns:
         One row per grid point.
+
+    Raises:
+        ScenarioError: a distance that is not finite and > 0, an angle outside (−90°, 90°),
+            fewer than one seed or frame, an unknown model, or a grid where the camera sees
+            the tag at no point (the table would be all NaN).
     """
+    _check_grid(model, distances, angles_deg, seeds, frames)
     cam_pose = look_at([0.0, 0.0, 0.0], [0.0, 1.0, 0.0])  # looking along +y_w, z_w up
     spec = spec if spec is not None else CameraSpec(pose=cam_pose)
     r_wc = spec.pose[:3, :3]
@@ -109,7 +117,26 @@ def measure(model: Model = "statistical", distances: Sequence[float] = (1.0, 1.2
                 bias = spread = (math.nan,) * 3
                 rb = rs = math.nan
             rows.append(AccuracyRow(model, d, ang, seen / max(total, 1), bias, spread, rb, rs))
+    if not any(r.detected > 0 for r in rows):
+        raise ScenarioError(f"camera-accuracy: the {model} camera detected the tag at no "
+                            f"point of the grid (distances {list(distances)} m, angles "
+                            f"{list(angles_deg)}°); choose distances and angles it can see")
     return rows
+
+
+def _check_grid(model: str, distances: Sequence[float], angles_deg: Sequence[float],
+                seeds: int, frames: int) -> None:
+    if model not in ("statistical", "rendered"):
+        raise ScenarioError(f"--models: expected statistical and/or rendered, got {model!r}")
+    if not distances or not all(math.isfinite(d) and d > 0.0 for d in distances):
+        raise ScenarioError(f"--distances: expected finite distances > 0 m, got "
+                            f"{list(distances)}")
+    if not angles_deg or not all(math.isfinite(a) and abs(a) < 90.0 for a in angles_deg):
+        raise ScenarioError(f"--angles: expected finite angles in (−90, 90)°, got "
+                            f"{list(angles_deg)}")
+    for name, n in (("--seeds", seeds), ("--frames", frames)):
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ScenarioError(f"{name}: expected at least 1, got {n}")
 
 
 def write(rows: list[AccuracyRow], out_dir: Path) -> tuple[Path, Path]:
@@ -119,7 +146,7 @@ def write(rows: list[AccuracyRow], out_dir: Path) -> tuple[Path, Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = rundir.ensure_dir(Path(out_dir))
     csv_path = out_dir / "camera_accuracy.csv"
     with open(csv_path, "w", newline="", encoding="utf-8") as f:
         w = csv.writer(f)
