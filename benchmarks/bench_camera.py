@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 
-from cdprfollow.study.experiment import build_experiment
+from cdprfollow.study.build import build_experiment
 from cdprfollow.study.scenario import load_scenario
 from cdprfollow.sim.world import world_tag_poses
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from cdprfollow.control.controller import ControllerConfig, Measurements, SurfaceFollowingController
-from cdprfollow.study.experiment import build_experiment, mp_tag_mounting, nominal_robot
+from cdprfollow.study.build import build_experiment, mp_tag_mounting, nominal_robot
 from cdprfollow.study.scenario import load_scenario
 from cdprfollow.sim.world import world_tag_poses
 

@@ -14,7 +14,7 @@ import dataclasses
 import numpy as np
 
 from cdprfollow import Cdpr, SurfaceFollowingController, acrobot, load_scenario, simulate
-from cdprfollow.study.experiment import build_experiment, controller_config, mp_tag_mounting
+from cdprfollow.study.build import build_experiment, controller_config, mp_tag_mounting
 from cdprfollow.sim.plants import ElasticPlant
 from cdprfollow.model.spatial import make_pose
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cdprfollow.study.experiment import build_experiment
+from cdprfollow.study.build import build_experiment
 from cdprfollow.study.log import PHASES
 from cdprfollow.study.scenario import load_scenario
 from cdprfollow.sim.world import simulate

@@ -14,7 +14,7 @@ import dataclasses
 import numpy as np
 
 from cdprfollow import HeightMap, load_scenario, simulate
-from cdprfollow.study.experiment import build_experiment, tag_pose_on_surface
+from cdprfollow.study.build import build_experiment, tag_pose_on_surface
 
 # 1. The height map (m): a floor with a smooth 6 cm bump across the path, on a 2 cm grid.
 x = np.arange(0.2, 1.0001, 0.02)

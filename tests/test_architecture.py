@@ -142,13 +142,12 @@ def test_every_folder_is_a_layer() -> None:
 _PENDING = {
     "cdprfollow.control.baselines imports cdprfollow.sim.sensors.camera",
     "cdprfollow.sim.world imports cdprfollow.study.log",
-    "cdprfollow.viz.foxglove_log imports cdprfollow.study.experiment",
+    "cdprfollow.viz.foxglove_log imports cdprfollow.study.build",
     "cdprfollow.viz.foxglove_log imports cdprfollow.study.files",
     "cdprfollow.viz.foxglove_log imports cdprfollow.study.log",
-    "cdprfollow.viz.live imports cdprfollow.study.experiment",
+    "cdprfollow.viz.live imports cdprfollow.study.build",
 }
-_PENDING_CYCLES = [["cdprfollow.sim.world", "cdprfollow.study.log"],
-                   ["cdprfollow.study.experiment", "cdprfollow.viz.foxglove_log"]]
+_PENDING_CYCLES = [["cdprfollow.sim.world", "cdprfollow.study.log"]]
 
 
 def test_no_import_goes_up_the_layers() -> None:

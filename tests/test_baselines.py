@@ -13,7 +13,7 @@ from cdprfollow.control import baselines as bl
 from cdprfollow.model import spatial as sp
 from cdprfollow.control.controller import LAWS, ControllerConfig, Measurements
 from cdprfollow.errors import ModelError
-from cdprfollow.study.experiment import build_experiment
+from cdprfollow.study.build import build_experiment
 from cdprfollow.study.scenario import load_scenario
 from cdprfollow.sim.sensors.distance import DistanceSensorArray, DistanceSensorSpec
 from cdprfollow.sim.world import world_tag_poses

@@ -509,7 +509,7 @@ def test_tag_and_camera_arguments() -> None:
 def test_scenario_calibration_defaults_are_the_models_defaults() -> None:
     """One set of numbers: the scenario's calibration errors are CameraSpec's and RenderSpec's
     defaults, and the built cameras draw them (times ``camera.error_scale``)."""
-    from cdprfollow.study.experiment import build_experiment
+    from cdprfollow.study.build import build_experiment
     from cdprfollow.study.scenario import load_scenario
     from cdprfollow.sim.sensors.rendered import RenderSpec
 

@@ -14,7 +14,8 @@ import pytest
 
 from cdprfollow.model import spatial
 from cdprfollow.control.controller import Measurements
-from cdprfollow.study.experiment import build_experiment, run_experiment
+from cdprfollow.study.build import build_experiment
+from cdprfollow.study.experiment import run_experiment
 from cdprfollow.study.scenario import load_scenario
 from cdprfollow.sim.world import simulate
 

@@ -10,7 +10,7 @@ from cdprfollow.control import laws as control
 from cdprfollow.model import spatial
 from cdprfollow.control.controller import ControllerConfig, Measurements, SurfaceFollowingController
 from cdprfollow.errors import ModelError
-from cdprfollow.study.experiment import build_experiment, mp_tag_mounting, nominal_robot
+from cdprfollow.study.build import build_experiment, mp_tag_mounting, nominal_robot
 from cdprfollow.study.scenario import load_scenario
 from cdprfollow.sim.world import simulate, world_tag_poses
 

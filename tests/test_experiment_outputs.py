@@ -10,7 +10,8 @@ import pytest
 
 from cdprfollow.model import spatial
 from cdprfollow.cli import main
-from cdprfollow.study.experiment import LEVEL, build_experiment, run_experiment
+from cdprfollow.study.build import LEVEL, build_experiment
+from cdprfollow.study.experiment import run_experiment
 from cdprfollow.study.log import read_csv_log
 from cdprfollow.study.metrics import sensing_floor
 from cdprfollow.study.scenario import load_scenario

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from cdprfollow.control.controller import Measurements, SurfaceFollowingController
-from cdprfollow.study.experiment import build_experiment, mp_tag_mounting, nominal_robot
+from cdprfollow.study.build import build_experiment, mp_tag_mounting, nominal_robot
 from cdprfollow.sim.faults import FaultInjector, FaultSpec
 from cdprfollow.errors import ModelError
 from cdprfollow.study.log import PHASES

@@ -21,7 +21,7 @@ from hypothesis import strategies as st
 from cdprfollow.control.laws import gpm_velocity
 from cdprfollow.control.controller import Measurements, SurfaceFollowingController
 from cdprfollow.errors import ModelError, ScenarioError
-from cdprfollow.study.experiment import mp_tag_mounting, nominal_robot
+from cdprfollow.study.build import mp_tag_mounting, nominal_robot
 from cdprfollow.study.scenario import Scenario, load_scenario, scenario_from_dict
 
 FUZZ = settings(max_examples=150, deadline=None, derandomize=True,
@@ -119,7 +119,7 @@ def test_law_output_is_finite_or_a_documented_error(seed, scale, e_scale, defici
 @pytest.fixture(scope="module")
 def parts():
     s = load_scenario("acrobot")
-    from cdprfollow.study.experiment import build_experiment
+    from cdprfollow.study.build import build_experiment
 
     w = build_experiment(s).world
     tags = {"mp": w.plant.pose @ w.mp_tag_mounting, **w.tag_poses}

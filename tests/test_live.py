@@ -13,7 +13,8 @@ pytest.importorskip("foxglove", reason="needs the foxglove extra (Foxglove SDK)"
 websockets = pytest.importorskip("websockets", reason="needs the websockets client")
 
 from cdprfollow.errors import ScenarioError  # noqa: E402
-from cdprfollow.study.experiment import build_experiment, run_experiment  # noqa: E402
+from cdprfollow.study.build import build_experiment  # noqa: E402
+from cdprfollow.study.experiment import run_experiment  # noqa: E402
 from cdprfollow.viz.foxglove_log import TOPICS  # noqa: E402
 from cdprfollow.viz.live import LiveView  # noqa: E402
 from cdprfollow.study.scenario import load_scenario  # noqa: E402

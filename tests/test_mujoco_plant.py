@@ -11,13 +11,13 @@ import pytest
 mujoco = pytest.importorskip("mujoco")
 
 from cdprfollow.model import spatial  # noqa: E402
-from cdprfollow.study.experiment import (  # noqa: E402
+from cdprfollow.study.build import (  # noqa: E402
     build_experiment,
     build_surface,
     initial_pose,
     nominal_robot,
-    run_experiment,
 )
+from cdprfollow.study.experiment import run_experiment  # noqa: E402
 from cdprfollow.sim.plants import ElasticPlant  # noqa: E402
 from cdprfollow.sim.plants.mujoco import MujocoPlant  # noqa: E402
 from cdprfollow.study.scenario import load_scenario  # noqa: E402

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from cdprfollow.errors import InfeasibleError, ModelError
-from cdprfollow.study.experiment import build_experiment, nominal_robot
+from cdprfollow.study.build import build_experiment, nominal_robot
 from cdprfollow.study.log import PHASES
 from cdprfollow.control.preflight import check_line, line_waypoints, require_line
 from cdprfollow.study.scenario import load_scenario

@@ -175,7 +175,7 @@ def test_both_models_agree_per_axis_on_the_default_scene() -> None:
     (the paper's "worse along the optical axis"). 40 draws: an RMS is known to ±11 %. No
     draw picks IPPE's wrong solution for the platform tag (≈ 90° off, ≥ 100 mm through the
     mounting's lever arm), though its reprojection error is often the lower one."""
-    from cdprfollow.study.experiment import build_camera, build_experiment, mp_tag_mounting
+    from cdprfollow.study.build import build_camera, build_experiment, mp_tag_mounting
     from cdprfollow.study.scenario import load_scenario
     from cdprfollow.control.trajectory import target_pose_from_tag
 

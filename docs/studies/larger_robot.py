@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cdprfollow.study import experiment
+from cdprfollow.study import build
 
 from cdprfollow.model import robots
 from cdprfollow.study.compare import run_compare
@@ -71,7 +71,7 @@ def main(argv: list[str]) -> int:
     seeds = list(range(int(argv[2]) if len(argv) > 2 else 3))
     out = Path(argv[3]) if len(argv) > 3 else Path(f"runs/studies/larger_k{k:g}")
     robots.acrobot = scaled(k)
-    experiment.robots.acrobot = robots.acrobot
+    build.robots.acrobot = robots.acrobot
     res = run_compare("acrobot", ["gpm", "ivw", "pbvs", "gpm-full"], seeds, out,
                       overrides=overrides(k), workers=None)
     print(res.markdown)

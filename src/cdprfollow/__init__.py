@@ -43,7 +43,7 @@ _EXPORTS: dict[str, str] = {
     "load_scenario": "study.scenario",
     "scenario_from_dict": "study.scenario",
     "run_experiment": "study.experiment",
-    "build_experiment": "study.experiment",
+    "build_experiment": "study.build",
     "RunResult": "study.experiment",
     "simulate": "sim.world",
     "World": "sim.world",
@@ -94,7 +94,8 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the same names, imported eagerl
                                        SurfaceFollowingController)
     from cdprfollow.errors import (CdprFollowError, ConvergenceError, InfeasibleError,
                                    ModelError, RunInterrupted, ScenarioError)
-    from cdprfollow.study.experiment import RunResult, build_experiment, run_experiment
+    from cdprfollow.study.build import build_experiment
+    from cdprfollow.study.experiment import RunResult, run_experiment
     from cdprfollow.sim.faults import FaultSpec
     from cdprfollow.viz.foxglove_log import write_run_mcap
     from cdprfollow.viz.live import LiveView

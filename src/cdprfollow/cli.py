@@ -141,7 +141,7 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
 def _cmd_camera_accuracy(args: argparse.Namespace) -> int:
     from cdprfollow.study.camera_accuracy import measure, write
     from cdprfollow.errors import ScenarioError
-    from cdprfollow.study.experiment import build_experiment
+    from cdprfollow.study.build import build_experiment
     from cdprfollow.study.scenario import load_scenario
 
     scenario = load_scenario(args.scenario, args.set or ())

@@ -40,12 +40,12 @@ class ControllerCore:
 
     Args:
         scenario: the scenario whose nominal robot, sensor layout and controller
-            configuration are used (:func:`cdprfollow.study.experiment.build_experiment`'s belief).
+            configuration are used (:func:`cdprfollow.study.build.build_experiment`'s belief).
         params: the node's validated parameters.
     """
 
     def __init__(self, scenario: Any, params: ControllerParams) -> None:
-        from cdprfollow.study.experiment import controller_config, nominal_robot
+        from cdprfollow.study.build import controller_config, nominal_robot
 
         self.params = params
         period = 1.0 / params.control_rate

@@ -141,7 +141,7 @@ def _common_defaults(n_sensors: int, n_cables: int) -> dict[str, Any]:
 
 def controller_defaults(scenario: Any) -> dict[str, Any]:
     """Default values of :data:`CONTROLLER_PARAMETERS` for a scenario."""
-    from cdprfollow.study.experiment import build_surface, mp_tag_mounting, tag_pose_on_surface
+    from cdprfollow.study.build import build_surface, mp_tag_mounting, tag_pose_on_surface
 
     s = scenario
     reference = tag_pose_on_surface(build_surface(s), s.tags.reference.xy,

@@ -1,6 +1,6 @@
 """The simulated robot node's logic without ROS: the simulator, sampled at its rates.
 
-:class:`SimCore` wraps the world of :func:`cdprfollow.study.experiment.build_experiment` (the same
+:class:`SimCore` wraps the world of :func:`cdprfollow.study.build.build_experiment` (the same
 plant, surface, distance sensors with their drawn offsets and camera with its drawn biases
 as an in-process run) and steps it by the latest command. :meth:`SimCore.poll` returns what
 is due for publication — distance readings (REP 117 values), the camera's tag poses *in the
@@ -20,7 +20,8 @@ from typing import Any, Callable
 import numpy as np
 
 from cdprfollow.control.controller import ControlOutput, Measurements
-from cdprfollow.study.experiment import build_experiment, run_metrics, tag_pose_on_surface
+from cdprfollow.study.build import build_experiment, tag_pose_on_surface
+from cdprfollow.study.experiment import run_metrics
 from cdprfollow.study.files import write_json_atomic
 from cdprfollow.study.log import PHASES, RunLog
 from cdprfollow.ros2.conversions import TagComposer, range_value
@@ -76,7 +77,7 @@ class SimCore:
     """The simulator behind the ROS topics.
 
     Args:
-        scenario: the scenario (as :func:`cdprfollow.study.experiment.build_experiment`).
+        scenario: the scenario (as :func:`cdprfollow.study.build.build_experiment`).
         joint_state_period: period of the winch length/tension samples (s).
         log_path: CSV file of the run log (None: in memory).
     """

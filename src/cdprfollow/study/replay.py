@@ -296,7 +296,7 @@ def build_controller(s: Any) -> Any:
     """The controller a run of scenario ``s`` uses (nominal robot, sensors, tag mounting and
     configuration), without the simulated world."""
     from cdprfollow.control.controller import SurfaceFollowingController
-    from cdprfollow.study.experiment import controller_config, mp_tag_mounting, nominal_robot
+    from cdprfollow.study.build import controller_config, mp_tag_mounting, nominal_robot
 
     return SurfaceFollowingController(nominal_robot(s), np.asarray(s.sensors.positions, float),
                                       mp_tag_mounting(s), controller_config(s))
@@ -304,7 +304,7 @@ def build_controller(s: Any) -> Any:
 
 def scenario_tags(s: Any) -> dict[str, np.ndarray]:
     """ʷT_tag of the start and target tags as the scenario places them on its surface."""
-    from cdprfollow.study.experiment import build_surface, tag_pose_on_surface
+    from cdprfollow.study.build import build_surface, tag_pose_on_surface
 
     surface = build_surface(s)
     return {"start": tag_pose_on_surface(surface, s.tags.start.xy, s.tags.start.yaw_deg),

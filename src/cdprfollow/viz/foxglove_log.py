@@ -49,7 +49,7 @@ from cdprfollow.study.log import PHASES
 
 if TYPE_CHECKING:
     from cdprfollow.model.cdpr import Cdpr
-    from cdprfollow.study.experiment import Experiment
+    from cdprfollow.study.build import Experiment
     from cdprfollow.study.log import RunLog
     from cdprfollow.sim.surfaces import Surface
 
@@ -251,7 +251,7 @@ def experiment_scene(exp: Experiment, path: np.ndarray | None = None) -> StaticS
     spec = getattr(w.camera, "spec", None)
     surface = w.surface
     if not hasattr(surface, "height") or type(surface).__name__ == "MujocoGeometry":
-        from cdprfollow.study.experiment import build_surface
+        from cdprfollow.study.build import build_surface
 
         surface = build_surface(s)
     return static_scene(

@@ -22,7 +22,7 @@ from cdprfollow.viz.foxglove_log import FoxglovePublisher, Tick, _import_foxglov
 
 if TYPE_CHECKING:
     from cdprfollow.control.controller import ControlOutput
-    from cdprfollow.study.experiment import Experiment
+    from cdprfollow.study.build import Experiment
 
 DEFAULT_PORT = 8765
 """Foxglove's usual WebSocket port."""

@@ -1,0 +1,234 @@
+"""Build a run from a scenario: the world (truth) and the controller (belief).
+
+Truth and belief are built apart (docs/design.md §4): the *world* gets the true robot (nominal
+geometry plus drawn errors), the true surface, the sensors with their drawn offsets and the
+camera with its drawn biases; the *controller* gets the nominal robot, the nominal sensor
+layout and the nominal tag mounting, and nothing else.
+
+Random draws come from independent streams of one seed (``numpy.random.SeedSequence``), so
+changing, say, the camera model does not change the drawn robot errors.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from cdprfollow.model import robots
+
+from cdprfollow.model import spatial
+from cdprfollow.model.cdpr import Cdpr
+from cdprfollow.control.controller import ControllerConfig, SurfaceFollowingController
+from cdprfollow.errors import ScenarioError
+from cdprfollow.sim.faults import FaultInjector, FaultSpec
+from cdprfollow.study.metrics import MetricSettings
+from cdprfollow.control.monitoring import MonitorConfig
+from cdprfollow.sim.plants import ElasticPlant, KinematicPlant, Plant
+from cdprfollow.study.scenario import Scenario
+from cdprfollow.sim.sensors.camera import CameraSpec, StatisticalCamera, TagSpec, look_at
+from cdprfollow.sim.sensors.distance import DistanceSensorArray, DistanceSensorSpec
+from cdprfollow.sim.world import Camera, Rates, World
+from cdprfollow.sim.surfaces import Plane, Surface, fuselage_scene
+
+LEVEL = np.diag([1.0, -1.0, -1.0])
+"""ʷR_p of a level platform (z_p down, docs/design.md §1)."""
+
+
+_STREAMS = ("robot", "lengths", "sensors", "camera", "tension_noise")
+
+
+def _rng_streams(seed: int) -> dict[str, np.random.Generator]:
+    children = np.random.SeedSequence(seed).spawn(len(_STREAMS))
+    return {name: np.random.default_rng(c) for name, c in zip(_STREAMS, children)}
+
+
+def nominal_robot(s: Scenario) -> Cdpr:
+    """The controller's model of the robot (as designed)."""
+    base = robots.acrobot(mass=s.robot.mass, stiffness=s.robot.stiffness)
+    return dataclasses.replace(base, center_of_mass=np.asarray(s.robot.center_of_mass),
+                               tension_min=s.robot.tension_min, tension_max=s.robot.tension_max)
+
+
+def build_surface(s: Scenario) -> Surface:
+    """The true surface of the scenario."""
+    if s.surface.kind == "plane":
+        return Plane(point=(0.0, 0.0, 0.0), normal=(0.0, 0.0, 1.0))
+    return fuselage_scene(crease_y=s.surface.crease_y, radius=s.surface.radius,
+                          crease_slope_deg=s.surface.crease_slope_deg)
+
+
+def tag_pose_on_surface(surface: Surface, xy: list[float], yaw_deg: float = 0.0) -> np.ndarray:
+    """ʷT_tag of a tag stuck on the surface at (x, y): z_tag along the outward normal, x_tag
+    along x_w projected on the tangent plane, then turned by ``yaw_deg`` about the normal."""
+    x, y = float(xy[0]), float(xy[1])
+    z = float(surface.height(np.array([x]), np.array([y]))[0])
+    p = np.array([x, y, z])
+    n = surface.normal(p[None, :])[0]
+    ex = np.array([1.0, 0.0, 0.0]) - n[0] * n
+    ex /= np.linalg.norm(ex)
+    r = np.column_stack([ex, np.cross(n, ex), n])
+    r = spatial.rotation_about(n, math.radians(yaw_deg)) @ r
+    return spatial.make_pose(r, p)
+
+
+def initial_pose(s: Scenario) -> np.ndarray:
+    """The platform's initial pose: position, then roll/pitch/yaw (about x_w, y_w, z_w)
+    applied to the level orientation."""
+    roll, pitch, yaw = np.radians(s.initial.rpy_deg)
+    r = (spatial.rotation_about([0, 0, 1], yaw) @ spatial.rotation_about([0, 1, 0], pitch)
+         @ spatial.rotation_about([1, 0, 0], roll) @ LEVEL)
+    return spatial.make_pose(r, s.initial.position)
+
+
+def mp_tag_mounting(s: Scenario) -> np.ndarray:
+    """Nominal ᵖT_tag of the platform tag: on the face that looks at the camera (+y_p),
+    z_tag = +y_p, x_tag = x_p, y_tag = z_tag × x_tag = −z_p."""
+    r = np.column_stack([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+    return spatial.make_pose(r, s.tags.mp_position)
+
+
+def controller_config(s: Scenario) -> ControllerConfig:
+    """The controller's configuration from the scenario."""
+    return ControllerConfig(
+        desired_distance=s.task.desired_distance, lambda1=s.lambda1,
+        gain_ratio=s.task.gain_ratio, law=s.task.law, interaction=s.task.interaction,
+        beam="normal" if s.sensors.kind == "ultrasonic" else "ray",
+        feedforward=s.task.feedforward, rtol=s.task.rtol,
+        max_cable_velocity=s.control.max_cable_velocity,
+        max_cable_acceleration=s.control.max_cable_acceleration, period=s.control.period,
+        v_max=s.trajectory.v_max, a_max=s.trajectory.a_max,
+        waypoint_period=s.trajectory.waypoint_period, path_start_time=s.trajectory.start_time,
+        tension_task=s.control.tension.enabled, tension_gain=s.control.tension.gain,
+        monitor=MonitorConfig(
+            min_range=s.sensors.min_range, max_range=s.sensors.max_range,
+            max_rate=s.safety.max_rate, jump_tolerance=s.safety.jump_tolerance,
+            max_relative_jump=s.safety.max_relative_jump,
+            stuck_time=s.safety.stuck_time, max_relative_tilt_deg=s.safety.max_relative_tilt_deg,
+            max_distance_age=s.safety.max_distance_age, max_camera_age=s.safety.max_camera_age),
+        preflight=s.safety.preflight,
+        preflight_position_margin=s.safety.preflight_position_margin,
+        preflight_spacing=s.safety.preflight_spacing, tension_margin=s.robot.tension_margin,
+        slack_tension=s.safety.slack_tension, start_tolerance=s.safety.start_tolerance,
+        start_timeout=s.safety.start_timeout)
+
+
+def fault_injector(s: Scenario) -> FaultInjector | None:
+    """The scenario's injected faults (``[[faults]]``), or None when there are none."""
+    if not s.faults:
+        return None
+    return FaultInjector([FaultSpec(kind=f.kind, start=f.start, duration=f.duration,
+                                    sensor=f.sensor, tag=f.tag, value=f.value)
+                          for f in s.faults], len(s.sensors.positions))
+
+
+def build_camera(s: Scenario, spec: CameraSpec, surface: Surface,
+                 rng: np.random.Generator) -> Camera:
+    """The camera of ``camera.model``: the statistical model, or rendered frames with a real
+    AprilTag detector (:mod:`cdprfollow.sim.sensors.rendered`, needs OpenCV). Both draw the
+    scenario's calibration errors (``camera.focal_std`` … ``camera.mount_rotation_std_deg``,
+    times ``camera.error_scale``); the rendered frames show the platform's body."""
+    tags = [TagSpec("start", s.tags.start.size), TagSpec("target", s.tags.target.size),
+            TagSpec("mp", s.tags.mp_size, on_platform=True)]
+    c, k = s.camera, s.camera.error_scale
+    spec = dataclasses.replace(  # the calibration errors both models draw, from the scenario
+        spec, focal_std=c.focal_std * k, principal_point_std=c.principal_point_std * k,
+        distortion_std=c.distortion_std * k, size_std=c.print_size_std * k,
+        mount_position_std=c.mount_position_std * k,
+        mount_rotation_std=math.radians(c.mount_rotation_std_deg) * k)
+    if s.camera.model == "rendered":
+        try:
+            from cdprfollow.sim.sensors.rendered import RenderedCamera, RenderSpec
+        except ImportError as exc:  # pragma: no cover - depends on the installation
+            raise ScenarioError("camera.model: 'rendered' needs OpenCV; install it with "
+                                "pip install 'cdpr-follow[camera]'") from exc
+        reference = tag_pose_on_surface(surface, s.tags.reference.xy, s.tags.reference.yaw_deg)
+        render = RenderSpec(noise_std=c.pixel_noise * k, blur_sigma=c.blur,
+                            reference_position_std=c.reference_position_std * k,
+                            reference_rotation_std=math.radians(c.reference_rotation_std_deg)
+                            * k)
+        return RenderedCamera(spec, tags, rng, reference, s.tags.reference.size, render,
+                              platform_size=robots.ACROBOT_PLATFORM_SIZE,
+                              platform_mounting=mp_tag_mounting(s))
+    return StatisticalCamera(spec, tags, rng)
+
+
+def build_plant(s: Scenario, true_robot: Cdpr, surface: Surface,
+                rng: np.random.Generator) -> Plant:
+    """The simulated robot of ``plant.model``, at the scenario's initial pose.
+
+    The elastic plants (``elastic``, ``mujoco``) start from the tension distribution of largest
+    margin at the initial pose (a pretensioned robot), plus the drawn winch-homing errors; the
+    MuJoCo plant starts at rest at the quasi-static equilibrium of those lengths.
+    """
+    t0 = initial_pose(s)
+    if s.plant.model == "kinematic":
+        return KinematicPlant(true_robot, t0)
+    tensions0 = true_robot.tension_feasibility(t0).tensions
+    offsets = rng.normal(0.0, s.robot.errors.length_offset_std, true_robot.n_cables)
+    if s.plant.model == "mujoco":
+        from cdprfollow.sim.plants.mujoco import MujocoPlant  # optional dependency: import lazily
+
+        return MujocoPlant(true_robot, t0, tensions0, length_offsets=offsets,
+                           physics_dt=s.plant.physics_period, damping_time=s.plant.damping_time,
+                           tension_limit=s.plant.tension_limit, surface=surface,
+                           winch_time_constant=s.plant.winch_time_constant)
+    return ElasticPlant(true_robot, t0, tensions0, length_offsets=offsets)
+
+
+@dataclass
+class Experiment:
+    """Everything a run needs, built from one scenario."""
+
+    scenario: Scenario
+    world: World
+    controller: SurfaceFollowingController
+    rates: Rates
+    metric_settings: MetricSettings
+
+
+def build_experiment(s: Scenario) -> Experiment:
+    """Build the world (truth) and the controller (belief) of a scenario."""
+    rng = _rng_streams(s.simulation.seed)
+    nominal = nominal_robot(s)
+    err = s.robot.errors
+    true_robot = nominal.with_errors(rng["robot"], err.exit_point_std, err.anchor_std,
+                                     err.stiffness_rel_std)
+    surface = build_surface(s)
+    plant = build_plant(s, true_robot, surface, rng["lengths"])
+    if s.plant.sensor_geometry == "mujoco":
+        if s.plant.model != "mujoco":
+            raise ScenarioError("plant.sensor_geometry: `mujoco` needs plant.model = mujoco, "
+                                f"got plant.model = {s.plant.model}")
+        from cdprfollow.sim.plants.mujoco import MujocoGeometry
+
+        surface = MujocoGeometry(plant, surface)  # the beams (and their ground truth) hit it
+    sc = s.sensors
+    spec = DistanceSensorSpec(kind=sc.kind, cone_half_angle=math.radians(sc.cone_half_angle_deg),
+                              noise_std=sc.noise_std, quantum=sc.quantum,
+                              calibration_std=sc.calibration_std, period=sc.period,
+                              latency=sc.latency, min_range=sc.min_range, max_range=sc.max_range)
+    positions = np.asarray(sc.positions, dtype=float)
+    sensors = DistanceSensorArray(positions, spec, rng=rng["sensors"])
+    tags = {"start": tag_pose_on_surface(surface, s.tags.start.xy, s.tags.start.yaw_deg),
+            "target": tag_pose_on_surface(surface, s.tags.target.xy, s.tags.target.yaw_deg)}
+    cam_spec = CameraSpec(pose=look_at(s.camera.position, s.camera.look_at),
+                          period=s.camera.period, latency=s.camera.latency)
+    cam_spec = cam_spec.scaled(bias=s.camera.error_scale, noise=s.camera.error_scale)
+    camera = build_camera(s, cam_spec, surface, rng["camera"])
+    mounting = mp_tag_mounting(s)
+    world = World(plant=plant, surface=surface, sensors=sensors, camera=camera, tag_poses=tags,
+                  mp_tag_mounting=mounting,
+                  tension_noise_std=(s.control.tension.noise_std
+                                     if s.plant.model != "kinematic" else None),
+                  rng=rng["tension_noise"], faults=fault_injector(s))
+    controller = SurfaceFollowingController(nominal, positions, mounting, controller_config(s))
+    rates = Rates(control_period=s.control.period, sensor_period=sc.period,
+                  sensor_latency=sc.latency, camera_period=s.camera.period,
+                  camera_latency=s.camera.latency)
+    settings = MetricSettings(desired_distance=s.task.desired_distance,
+                              settling_band=s.task.settling_band,
+                              path_start_time=s.trajectory.start_time)
+    return Experiment(s, world, controller, rates, settings)
