@@ -13,7 +13,7 @@ import numpy as np
 from cdprfollow.study.build import build_experiment
 from cdprfollow.study.log import PHASES
 from cdprfollow.study.scenario import load_scenario
-from cdprfollow.sim.world import simulate
+from cdprfollow.study.experiment import simulate
 
 # The paper's experiment, with sensor 2 giving no echo for 3 s while the platform crosses the
 # crease, and the camera losing the platform's tag for 2 s later on. The same tables can go in

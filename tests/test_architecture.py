@@ -141,13 +141,8 @@ def test_every_folder_is_a_layer() -> None:
 # Being removed by the restructure; this set must end empty.
 _PENDING = {
     "cdprfollow.control.baselines imports cdprfollow.sim.sensors.camera",
-    "cdprfollow.sim.world imports cdprfollow.study.log",
-    "cdprfollow.viz.foxglove_log imports cdprfollow.study.build",
-    "cdprfollow.viz.foxglove_log imports cdprfollow.study.files",
-    "cdprfollow.viz.foxglove_log imports cdprfollow.study.log",
-    "cdprfollow.viz.live imports cdprfollow.study.build",
 }
-_PENDING_CYCLES = [["cdprfollow.sim.world", "cdprfollow.study.log"]]
+_PENDING_CYCLES: list[list[str]] = []
 
 
 def test_no_import_goes_up_the_layers() -> None:

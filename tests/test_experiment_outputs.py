@@ -87,7 +87,7 @@ def test_log_is_written_incrementally(tmp_path: Path) -> None:
 
     exp = build_experiment(load_scenario("acrobot", SHORT))
     path = tmp_path / "log.csv"
-    log = RunLog(3, 8, path=path, flush_every=10)
+    log = RunLog.for_world(exp.world, path, flush_every=10)
     sizes = []
     simulate(exp.world, exp.controller, 3.0, exp.rates, log,
              on_tick=lambda t, out: sizes.append(path.stat().st_size))

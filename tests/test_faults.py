@@ -16,7 +16,7 @@ from cdprfollow.sim.faults import FaultInjector, FaultSpec
 from cdprfollow.errors import ModelError
 from cdprfollow.study.log import PHASES
 from cdprfollow.study.scenario import load_scenario
-from cdprfollow.sim.world import simulate
+from cdprfollow.study.experiment import simulate
 
 
 def run(*overrides: str, duration: float = 26.0):

@@ -12,7 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from cdprfollow.study.files import atomic_path, events_csv, read_events_csv, write_text_atomic
+from cdprfollow.files import atomic_path, write_text_atomic
+from cdprfollow.study.files import events_csv, read_events_csv
 from cdprfollow.study.log import read_csv_log
 from cdprfollow.control.monitoring import FaultEvent
 

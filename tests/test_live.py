@@ -14,7 +14,7 @@ websockets = pytest.importorskip("websockets", reason="needs the websockets clie
 
 from cdprfollow.errors import ScenarioError  # noqa: E402
 from cdprfollow.study.build import build_experiment  # noqa: E402
-from cdprfollow.study.experiment import run_experiment  # noqa: E402
+from cdprfollow.study.experiment import bind_live, run_experiment  # noqa: E402
 from cdprfollow.viz.foxglove_log import TOPICS  # noqa: E402
 from cdprfollow.viz.live import LiveView  # noqa: E402
 from cdprfollow.study.scenario import load_scenario  # noqa: E402
@@ -36,7 +36,7 @@ def test_a_client_receives_the_advertised_channels_and_data() -> None:
     live = LiveView(port=0, speed=math.inf)
     url = live.start()
     assert url.startswith("ws://127.0.0.1:") and live.port > 0
-    on_tick = live.bind(exp)  # creates (advertises) the channels
+    on_tick = bind_live(live, exp)  # creates (advertises) the channels
 
     async def client() -> tuple[dict, set[str], int]:
         async with websockets.connect(url, subprotocols=["foxglove.sdk.v1"],

@@ -12,7 +12,7 @@ pytest.importorskip("foxglove", reason="needs the foxglove extra (Foxglove SDK)"
 reader_mod = pytest.importorskip("mcap.reader", reason="needs the mcap package")
 
 from cdprfollow.viz import foxglove_log  # noqa: E402
-from cdprfollow.study.experiment import run_experiment  # noqa: E402
+from cdprfollow.study.experiment import experiment_scene, run_experiment  # noqa: E402
 from cdprfollow.study.scenario import load_scenario  # noqa: E402
 
 
@@ -102,8 +102,8 @@ def test_tension_colours_go_green_to_red() -> None:
 
 def test_scene_holds_the_robot_surface_and_path(run) -> None:
     result, _ = run
-    scene = foxglove_log.experiment_scene(result.experiment,
-                                          foxglove_log.planned_path(result.log))
+    scene = experiment_scene(result.experiment,
+                             foxglove_log.planned_path(result.log.as_columns()))
     assert scene.exit_points.shape == (8, 3)
     vertices, indices = scene.surface_mesh
     assert indices.size % 3 == 0 and indices.max() < len(vertices)
@@ -120,7 +120,8 @@ def test_without_the_sdk_the_run_says_so(run, tmp_path, monkeypatch) -> None:
     stale = tmp_path / "run.mcap"
     stale.write_bytes(b"old")
     monkeypatch.setattr(foxglove_log, "available", lambda: False)
-    line = foxglove_log.run_mcap(result.experiment, result.log, tmp_path)
+    line = foxglove_log.run_mcap(experiment_scene(result.experiment), result.log.as_columns(),
+                                 tmp_path)
     assert not stale.exists()
     assert "not installed" in line and "cdpr-follow[foxglove]" in line
 
@@ -128,8 +129,8 @@ def test_without_the_sdk_the_run_says_so(run, tmp_path, monkeypatch) -> None:
 def test_drawn_cables_join_pulleys_to_anchors(run) -> None:
     """The cables drawn at each tick have the log's true geometric lengths."""
     result, _ = run
-    scene = foxglove_log.experiment_scene(result.experiment)
-    ticks = foxglove_log.ticks_from_log(result.log)
+    scene = experiment_scene(result.experiment)
+    ticks = foxglove_log.ticks_from_columns(result.log.as_columns())
     lengths = result.log["l"]
     for k in (0, len(ticks) // 2, len(ticks) - 1):
         pose = ticks[k].pose

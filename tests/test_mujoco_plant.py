@@ -243,8 +243,9 @@ def test_beams_on_the_mujoco_geometry_read_what_the_analytic_surface_gives() -> 
 
     s = load_scenario("acrobot", ["plant.model=mujoco", "plant.sensor_geometry=mujoco"])
     exp = build_experiment(s)
-    geometry = exp.world.surface
+    geometry = exp.world.beam_geometry
     assert isinstance(geometry, MujocoGeometry)
+    assert exp.world.beam_surface is geometry and exp.world.surface is geometry.analytic
     sensors = exp.world.sensors
     base = exp.world.plant.pose
     for y, roll_deg in [(0.37, 0.0), (0.54, 5.0), (0.56, -8.0), (0.7, 20.0)]:

@@ -10,7 +10,7 @@ from cdprfollow.study.build import build_experiment, nominal_robot
 from cdprfollow.study.log import PHASES
 from cdprfollow.control.preflight import check_line, line_waypoints, require_line
 from cdprfollow.study.scenario import load_scenario
-from cdprfollow.sim.world import simulate
+from cdprfollow.study.experiment import simulate
 
 LEVEL = np.diag([1.0, -1.0, -1.0])
 START = np.array([0.6, 0.35, 0.2])

@@ -45,7 +45,7 @@ _EXPORTS: dict[str, str] = {
     "run_experiment": "study.experiment",
     "build_experiment": "study.build",
     "RunResult": "study.experiment",
-    "simulate": "sim.world",
+    "simulate": "study.experiment",
     "World": "sim.world",
     "Rates": "sim.world",
     "RunLog": "study.log",
@@ -95,7 +95,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the same names, imported eagerl
     from cdprfollow.errors import (CdprFollowError, ConvergenceError, InfeasibleError,
                                    ModelError, RunInterrupted, ScenarioError)
     from cdprfollow.study.build import build_experiment
-    from cdprfollow.study.experiment import RunResult, run_experiment
+    from cdprfollow.study.experiment import RunResult, run_experiment, simulate
     from cdprfollow.sim.faults import FaultSpec
     from cdprfollow.viz.foxglove_log import write_run_mcap
     from cdprfollow.viz.live import LiveView
@@ -105,6 +105,6 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the same names, imported eagerl
     from cdprfollow.study.replay import ReplayResult, run_replay
     from cdprfollow.model.robots import acrobot
     from cdprfollow.study.scenario import Scenario, load_scenario, scenario_from_dict
-    from cdprfollow.sim.world import Rates, World, simulate
+    from cdprfollow.sim.world import Rates, World
     from cdprfollow.sim.surfaces import Composite, CylinderPatch, HeightMap, Plane, Surface
     from cdprfollow.study.sweep import load_results, parse_grid, run_sweep

@@ -22,10 +22,10 @@ import numpy as np
 from cdprfollow.control.controller import ControlOutput, Measurements
 from cdprfollow.study.build import build_experiment, tag_pose_on_surface
 from cdprfollow.study.experiment import run_metrics
-from cdprfollow.study.files import write_json_atomic
+from cdprfollow.files import write_json_atomic
 from cdprfollow.study.log import PHASES, RunLog
 from cdprfollow.ros2.conversions import TagComposer, range_value
-from cdprfollow.sim.world import world_tag_poses
+from cdprfollow.sim.world import tick_record, world_tag_poses
 from cdprfollow.control.trajectory import Waypoint
 
 
@@ -104,9 +104,7 @@ class SimCore:
             "joints": Schedule(joint_state_period),
         }
         self.log_schedule = Schedule(rates.control_period)
-        self.log = RunLog(self.n_sensors, self.n_cables, path=log_path,
-                          desired_distance=s.task.desired_distance,
-                          extra_columns=w.plant.diagnostic_names)
+        self.log = RunLog.for_world(w, log_path, desired_distance=s.task.desired_distance)
         self.t = 0.0
         self.running = False
         self.command = np.zeros(self.n_cables)
@@ -115,7 +113,7 @@ class SimCore:
         self.readings = np.full(self.n_sensors, np.nan)
         self.tags_in_world: dict[str, np.ndarray] = {}
         self.last_tensions: np.ndarray | None = None
-        self.true_distances = w.sensors.true_distances(w.plant.pose, w.surface)
+        self.true_distances = w.sensors.true_distances(w.plant.pose, w.beam_surface)
 
     # -- inputs from the controller ------------------------------------------------------------
 
@@ -153,7 +151,7 @@ class SimCore:
 
     def _sample_ranges(self, t: float) -> np.ndarray:
         w = self.world
-        true = w.sensors.true_distances(w.plant.pose, w.surface)
+        true = w.sensors.true_distances(w.plant.pose, w.beam_surface)
         reading = w.sensors.reading_from(true)
         self.true_distances = true
         self.readings = reading
@@ -210,10 +208,11 @@ class SimCore:
 
     def _record(self, t: float) -> None:
         w = self.world
-        truth = w.sensors.true_distances(w.plant.pose, w.surface)
+        truth = w.sensors.true_distances(w.plant.pose, w.beam_surface)
         meas = Measurements(time=t, distances=self.readings.copy(), tags=self.tags_in_world,
                             tensions=self.last_tensions, cable_lengths=w.plant.winch_lengths)
-        self.log.record(t, w, meas, self._control_output(), self.commanded_lengths, truth)
+        self.log.record(tick_record(t, w, meas, self._control_output(), self.commanded_lengths,
+                                    truth))
 
     # -- the scene (markers) --------------------------------------------------------------------
 

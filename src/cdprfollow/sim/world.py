@@ -3,21 +3,22 @@
 The world (plant, surface, sensors, camera, tags) knows the truth; the controller receives
 only :class:`~cdprfollow.control.controller.Measurements`. Each input has its own period and latency;
 between samples the controller sees the latest delivered value (zero-order hold). The plant
-advances at the control period.
+advances at the control period. Each tick, the loop hands a recorder one
+:class:`~cdprfollow.sim.record.TickRecord` (the truth and the controller's exchange).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping, Protocol
+from typing import Any, Callable, Mapping, Protocol, TypeVar
 
 import numpy as np
 
 from cdprfollow.control.controller import ControlOutput, Measurements, SurfaceFollowingController
 from cdprfollow.sim.faults import FaultInjector
-from cdprfollow.study.log import RunLog
 from cdprfollow.sim.plants.base import Plant
+from cdprfollow.sim.record import Recorder, TickRecord
 from cdprfollow.sim.sensors.distance import DistanceSensorArray
 from cdprfollow.sim.surfaces import Surface
 
@@ -35,7 +36,7 @@ class World:
 
     Attributes:
         plant: the true robot and its state.
-        surface: the true (unknown) surface.
+        surface: the true (unknown) surface, analytic: drawn, meshed, used for the tags.
         sensors: the distance sensors (with their drawn calibration offsets).
         camera: the camera model.
         tag_poses: true ʷT_tag of the tags fixed in the world, by name.
@@ -45,6 +46,9 @@ class World:
             sensing.
         rng: generator of the run's per-tick random draws (tension noise).
         faults: injected faults (sensor readings, camera frames), or None.
+        beam_geometry: what the distance beams hit when it is not ``surface`` itself — the
+            MuJoCo plant's geometry of it (:class:`~cdprfollow.sim.plants.mujoco.MujocoGeometry`,
+            rays cast by MuJoCo; ``plant.sensor_geometry = "mujoco"``); None: ``surface``.
     """
 
     plant: Plant
@@ -56,6 +60,12 @@ class World:
     tension_noise_std: float | None = 0.2
     rng: np.random.Generator = field(default_factory=lambda: np.random.default_rng(0))
     faults: FaultInjector | None = None
+    beam_geometry: Surface | None = None
+
+    @property
+    def beam_surface(self) -> Surface:
+        """The surface the distance beams (and their ground truth) are cast on."""
+        return self.surface if self.beam_geometry is None else self.beam_geometry
 
 
 @dataclass(frozen=True)
@@ -120,9 +130,34 @@ def world_tag_poses(world: World) -> dict[str, np.ndarray]:
     return poses
 
 
+_R = TypeVar("_R", bound=Recorder)
+
+
+def tick_record(t: float, world: World, meas: Measurements, out: ControlOutput,
+                commanded_lengths: np.ndarray,
+                true_distances: np.ndarray | None = None) -> TickRecord:
+    """The :class:`~cdprfollow.sim.record.TickRecord` of the world at time ``t`` (s).
+
+    Args:
+        t: time (s).
+        world: the truth.
+        meas: what the controller received.
+        out: what it commanded.
+        commanded_lengths: integral of the command (m).
+        true_distances: what the beams saw with no error at this tick (m), when the sensors
+            sampled.
+    """
+    plant = world.plant
+    return TickRecord(time=t, pose=plant.pose.copy(),
+                      tensions=np.array(plant.tensions, dtype=float),
+                      commanded_lengths=commanded_lengths, true_distances=true_distances,
+                      target_pose=world.tag_poses.get("target"), measurements=meas, output=out,
+                      diagnostics=plant.diagnostics() if plant.diagnostic_names else ())
+
+
 def simulate(world: World, controller: SurfaceFollowingController, duration: float,
-             rates: Rates = Rates(), log: RunLog | None = None,
-             on_tick: Callable[[float, ControlOutput], None] | None = None) -> RunLog:
+             rates: Rates = Rates(), recorder: _R | None = None,
+             on_tick: Callable[[float, ControlOutput], None] | None = None) -> _R | None:
     """Run the closed loop for ``duration`` seconds.
 
     Args:
@@ -130,27 +165,28 @@ def simulate(world: World, controller: SurfaceFollowingController, duration: flo
         controller: the controller under test (receives measurements only).
         duration: simulated time (s).
         rates: periods and latencies.
-        log: where to record every tick (a new in-memory log if None).
+        recorder: receives one :class:`~cdprfollow.sim.record.TickRecord` per control tick
+            (e.g. a :class:`cdprfollow.study.log.RunLog`); None: nothing is recorded.
         on_tick: optional callback after each control tick.
 
     Returns:
-        The log.
+        The recorder.
     """
     n_sensors = world.sensors.positions.shape[0]
-    log = log if log is not None else RunLog(n_sensors, world.plant.robot.exit_points.shape[0])
     distances = _SampledInput(rates.sensor_period, rates.sensor_latency,
                               np.full(n_sensors, np.nan))
     camera = _SampledInput(rates.camera_period, rates.camera_latency, {})
     dt = rates.control_period
     steps = int(round(duration / dt))
     plant = world.plant
+    beams_hit = world.beam_surface
     commanded_lengths = None
     truth: list[np.ndarray] = []
 
     faults = world.faults
 
     def sample_distances() -> np.ndarray:
-        true = world.sensors.true_distances(plant.pose, world.surface)
+        true = world.sensors.true_distances(plant.pose, beams_hit)
         truth.append(true)
         reading = world.sensors.reading_from(true)
         return faults.distances(t, reading) if faults is not None else reading
@@ -178,13 +214,16 @@ def simulate(world: World, controller: SurfaceFollowingController, duration: flo
             out = controller.update(meas)
             if commanded_lengths is None:
                 commanded_lengths = plant.cable_lengths.copy()
-            # ground truth of the beams is logged when the sensors sample (it costs a beam cast)
-            log.record(t, world, meas, out, commanded_lengths, truth[-1] if truth else None)
+            if recorder is not None:
+                # ground truth of the beams is recorded when the sensors sample (a beam cast)
+                recorder.record(tick_record(t, world, meas, out, commanded_lengths,
+                                            truth[-1] if truth else None))
             if on_tick is not None:
                 on_tick(t, out)
             if k < steps:
                 plant.step(out.cable_velocity, dt)
                 commanded_lengths = commanded_lengths + out.cable_velocity * dt
     finally:
-        log.flush()
-    return log
+        if recorder is not None:
+            recorder.flush()
+    return recorder

@@ -198,13 +198,14 @@ def build_experiment(s: Scenario) -> Experiment:
                                      err.stiffness_rel_std)
     surface = build_surface(s)
     plant = build_plant(s, true_robot, surface, rng["lengths"])
+    beam_geometry = None
     if s.plant.sensor_geometry == "mujoco":
         if s.plant.model != "mujoco":
             raise ScenarioError("plant.sensor_geometry: `mujoco` needs plant.model = mujoco, "
                                 f"got plant.model = {s.plant.model}")
         from cdprfollow.sim.plants.mujoco import MujocoGeometry
 
-        surface = MujocoGeometry(plant, surface)  # the beams (and their ground truth) hit it
+        beam_geometry = MujocoGeometry(plant, surface)  # the beams (and their truth) hit it
     sc = s.sensors
     spec = DistanceSensorSpec(kind=sc.kind, cone_half_angle=math.radians(sc.cone_half_angle_deg),
                               noise_std=sc.noise_std, quantum=sc.quantum,
@@ -223,7 +224,8 @@ def build_experiment(s: Scenario) -> Experiment:
                   mp_tag_mounting=mounting,
                   tension_noise_std=(s.control.tension.noise_std
                                      if s.plant.model != "kinematic" else None),
-                  rng=rng["tension_noise"], faults=fault_injector(s))
+                  rng=rng["tension_noise"], faults=fault_injector(s),
+                  beam_geometry=beam_geometry)
     controller = SurfaceFollowingController(nominal, positions, mounting, controller_config(s))
     rates = Rates(control_period=s.control.period, sensor_period=sc.period,
                   sensor_latency=sc.latency, camera_period=s.camera.period,

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from cdprfollow.control.controller import LAWS
-from cdprfollow.study.files import atomic_path, write_text_atomic
+from cdprfollow.files import atomic_path, write_text_atomic
 from cdprfollow.study.sweep import SweepError, SweepSummary, load_results, run_sweep
 
 SUMMARY_METRICS: tuple[tuple[str, str], ...] = (

@@ -9,25 +9,31 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 from threadpoolctl import threadpool_limits
 
 from cdprfollow.study import figures
 
-from cdprfollow.control.controller import SurfaceFollowingController
+from cdprfollow.control.controller import ControlOutput, SurfaceFollowingController
 from cdprfollow.errors import RunInterrupted, ScenarioError
 from cdprfollow.sim.faults import SENSOR_FAULTS
 from cdprfollow.study.build import Experiment, build_experiment
-from cdprfollow.study.files import events_csv, write_json_atomic, write_text_atomic
+from cdprfollow.files import write_json_atomic, write_text_atomic
+from cdprfollow.study.files import events_csv
 from cdprfollow.study.log import RunLog
 from cdprfollow.study.metrics import compute_metrics
 from cdprfollow.sim.plants import Plant
 from cdprfollow.study.report import outcome_checks, write_report
 from cdprfollow.study.scenario import Scenario
 from cdprfollow.study.signals import interruptible
-from cdprfollow.sim.world import simulate
+from cdprfollow.sim.world import Rates, World
+from cdprfollow.sim.world import simulate as simulate_loop
+
+if TYPE_CHECKING:
+    from cdprfollow.viz.foxglove_log import StaticScene
+    from cdprfollow.viz.live import LiveView
 
 REAL_TIME_TARGETS = {"kinematic": 50.0, "elastic": 50.0, "mujoco": 20.0}
 """Real-time factor each plant must reach (the outcome check "speed"): the MuJoCo plant runs
@@ -53,6 +59,28 @@ class RunResult:
     log: RunLog
     metrics: dict[str, Any]
     out_dir: Path | None
+
+
+def simulate(world: World, controller: SurfaceFollowingController, duration: float,
+             rates: Rates = Rates(), log: RunLog | None = None,
+             on_tick: Callable[[float, ControlOutput], None] | None = None) -> RunLog:
+    """Run the closed loop (:func:`cdprfollow.sim.world.simulate`) into a run log.
+
+    Args:
+        world: the truth.
+        controller: the controller under test (receives measurements only).
+        duration: simulated time (s).
+        rates: periods and latencies.
+        log: where to record every tick (None: a new in-memory log of ``world``,
+            :meth:`RunLog.for_world`).
+        on_tick: optional callback after each control tick.
+
+    Returns:
+        The log.
+    """
+    log = log if log is not None else RunLog.for_world(world)
+    simulate_loop(world, controller, duration, rates, log, on_tick=on_tick)
+    return log
 
 
 def prepare_out_dir(out_dir: Path, force: bool) -> None:
@@ -92,12 +120,10 @@ def run_experiment(s: Scenario, out_dir: Path | None = None, *, force: bool = Fa
         prepare_out_dir(out_dir, force)
     exp = build_experiment(s)
     w = exp.world
-    log = RunLog(w.sensors.positions.shape[0], w.plant.robot.n_cables,
-                 path=(out_dir / "log.csv") if out_dir is not None else None,
-                 desired_distance=s.task.desired_distance,
-                 extra_columns=w.plant.diagnostic_names)
+    log = RunLog.for_world(w, (out_dir / "log.csv") if out_dir is not None else None,
+                           desired_distance=s.task.desired_distance)
     start = time.perf_counter()
-    counts = _CommandCounter(live.bind(exp) if live is not None else None)
+    counts = _CommandCounter(bind_live(live, exp) if live is not None else None)
     # The loop works on tiny matrices: BLAS threads only add synchronisation overhead.
     with threadpool_limits(limits=1, user_api="blas"), interruptible():
         try:
@@ -123,7 +149,8 @@ def run_experiment(s: Scenario, out_dir: Path | None = None, *, force: bool = Fa
         write_text_atomic(out_dir / "events.csv", events_csv(exp.controller.events))
         from cdprfollow.viz.foxglove_log import run_mcap
 
-        mcap_line = run_mcap(exp, log, out_dir)  # run.mcap, or why it is not there
+        mcap_line = run_mcap(experiment_scene(exp), log.as_columns(), out_dir,
+                             run_metadata(s))  # run.mcap, or why it is not there
         if make_figures:
             draw_figures(exp, log, metrics, out_dir)
             write_report(out_dir, s.name, metrics, s.task.settling_time,
@@ -131,6 +158,57 @@ def run_experiment(s: Scenario, out_dir: Path | None = None, *, force: bool = Fa
         # last: a metrics.json marks a complete run (prepare_out_dir looks for it)
         write_json_atomic(out_dir / "metrics.json", metrics)
     return RunResult(exp, log, metrics, out_dir)
+
+
+def experiment_scene(exp: Experiment, path: np.ndarray | None = None) -> StaticScene:
+    """The static scene of a built experiment for the Foxglove views: true robot, true
+    (analytic) surface, true tags, the camera."""
+    from cdprfollow.viz.foxglove_log import static_scene
+
+    s, w = exp.scenario, exp.world
+    spec = getattr(w.camera, "spec", None)
+    return static_scene(
+        w.plant.robot, w.surface, w.sensors.positions, tag_poses=w.tag_poses,
+        tag_sizes={"start": s.tags.start.size, "target": s.tags.target.size,
+                   "mp": s.tags.mp_size},
+        mp_tag_mounting=w.mp_tag_mounting,
+        camera_pose=getattr(spec, "pose", None), path=path)
+
+
+def run_metadata(s: Scenario) -> dict[str, str]:
+    """The ``"run"`` metadata of ``run.mcap``: scenario, seed, duration."""
+    return {"scenario": s.name, "seed": str(s.simulation.seed),
+            "duration_s": f"{s.simulation.duration:g}"}
+
+
+def bind_live(live: LiveView, exp: Experiment) -> Callable[[float, ControlOutput], None]:
+    """Feed the live view from a built experiment: its scene, the truth of each tick, the
+    planned path; return the loop's per-tick callback."""
+    from cdprfollow.viz.foxglove_log import Tick
+
+    controller, world = exp.controller, exp.world
+    desired = exp.scenario.task.desired_distance
+    path: list[Any] = [None, None]  # the trajectory, its drawn path
+
+    def planned_path() -> np.ndarray | None:
+        traj = controller.trajectory
+        if traj is not None and traj is not path[0]:
+            path[:] = [traj, np.array([traj.start_position, traj.goal_position])]
+        return path[1]
+
+    def tick(t: float, out: ControlOutput) -> Tick:
+        plant = world.plant
+        pose = plant.pose
+        true_d = world.sensors.true_distances(pose, world.beam_surface)
+        wp = out.waypoint.position if out.waypoint is not None else None
+        return Tick(t=t, phase=out.phase, pose=pose, estimate=out.platform_pose,
+                    tensions=np.asarray(plant.tensions, dtype=float),
+                    distances=np.asarray(out.e1, dtype=float) + desired, true_distances=true_d,
+                    e1=out.e1, e2=out.e2, cable_velocity=out.cable_velocity,
+                    saturation=out.saturation, waypoint=wp,
+                    dist_err=float(np.mean(true_d) - desired))
+
+    return live.bind(experiment_scene(exp), tick, planned_path)
 
 
 def run_metrics(exp: Experiment, log: RunLog, simulated_time: float,
@@ -144,7 +222,7 @@ def run_metrics(exp: Experiment, log: RunLog, simulated_time: float,
         extra: more metrics to include before the checks are evaluated (wall time, …).
     """
     s, w = exp.scenario, exp.world
-    metrics = compute_metrics(log, w.sensors, w.surface, exp.metric_settings)
+    metrics = compute_metrics(log, w.sensors, w.beam_surface, exp.metric_settings)
     metrics.update({
         "scenario": s.name, "seed": s.simulation.seed, "simulated_time_s": simulated_time,
         "lambda1": s.lambda1, "designed_settling_time_s": s.task.settling_time,

@@ -12,7 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from cdprfollow.model import spatial  # noqa: E402
-from cdprfollow.study.files import atomic_path  # noqa: E402
+from cdprfollow.files import atomic_path  # noqa: E402
 from cdprfollow.study.log import RunLog  # noqa: E402
 from cdprfollow.sim.surfaces import Surface  # noqa: E402
 

@@ -1,5 +1,9 @@
 """The run log: every signal of every control tick, written incrementally to CSV.
 
+:class:`RunLog` is a :class:`~cdprfollow.sim.record.Recorder` of the loop: it turns each
+:class:`~cdprfollow.sim.record.TickRecord` into one row. Its columns are the groups of
+:data:`cdprfollow.sim.record.LOG_COLUMNS` (the one table of them), then the plant's own.
+
 One row per control tick. Columns (SI units; poses as position + unit quaternion w, x, y, z):
 
 * ``t`` (s), ``phase`` (0 waiting, 1 hold above the start, 2 on the path, 3 path ended, 4 fault:
@@ -50,18 +54,17 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from cdprfollow.errors import CdprFollowError
 from cdprfollow.model import spatial
+from cdprfollow.sim.record import MEASURED_TAGS, PHASES, TickRecord, counts, log_columns
 
 if TYPE_CHECKING:
-    from cdprfollow.control.controller import ControlOutput, Measurements
+    from cdprfollow.model.cdpr import Cdpr
+    from cdprfollow.sim.surfaces import Surface
     from cdprfollow.sim.world import World
 
-PHASES = {"waiting": 0, "hold": 1, "path": 2, "arrived": 3, "fault": 4, "degraded": 5}
+__all__ = ["MEASURED_TAGS", "PHASES", "RunLog", "read_csv_log"]
 
-MEASURED_TAGS = ("mp", "start", "target")
-"""The camera's tags whose received poses are logged (``meas_<tag>_*``)."""
-
-_POSE = ["x", "y", "z", "qw", "qx", "qy", "qz"]
 _FLIP_COLUMNS = np.array([1.0, -1.0, -1.0])
 
 
@@ -77,32 +80,20 @@ class RunLog:
         path: CSV file to write incrementally (None: memory only).
         desired_distance: s* (m), for ``dist_err``.
         flush_every: rows between two writes to disk.
+        extra_columns: the plant's own columns (:attr:`Plant.diagnostic_names
+            <cdprfollow.sim.plants.base.Plant.diagnostic_names>`).
+        robot: the true robot (for ``l_i`` and ``incompat``).
+        surface: the true surface (for ``tilt``).
     """
 
     def __init__(self, n_sensors: int, n_cables: int, path: str | Path | None = None,
                  desired_distance: float = 0.2, flush_every: int = 60,
-                 extra_columns: tuple[str, ...] | list[str] = ()) -> None:
+                 extra_columns: tuple[str, ...] | list[str] = (), *,
+                 robot: Cdpr, surface: Surface) -> None:
         self.n_sensors = n_sensors
         self.n_cables = n_cables
         self.desired_distance = desired_distance
-        s = range(1, n_sensors + 1)
-        c = range(1, n_cables + 1)
-        self.columns: list[str] = (
-            ["t", "phase"]
-            + [f"true_{k}" for k in _POSE] + [f"cam_{k}" for k in _POSE]
-            + [f"s_{i}" for i in s] + [f"strue_{i}" for i in s] + ["dist_err", "tilt"]
-            + [f"e1_{i}" for i in s] + [f"e2_{j}" for j in range(1, 7)]
-            + ["wp_x", "wp_y", "wp_z"]
-            + [f"u_{i}" for i in c] + [f"lcmd_{i}" for i in c] + [f"l_{i}" for i in c]
-            + [f"tension_{i}" for i in c] + ["incompat", "saturation"]
-            + ["gt_x", "gt_y", "gt_z"]
-            + ["vis_x", "vis_y", "vis_z", "vis_tux", "vis_tuy", "vis_tuz"]
-            + [f"meas_{tag}_{k}" for tag in MEASURED_TAGS for k in _POSE]
-            + [f"meas_tension_{i}" for i in c] + [f"meas_winch_{i}" for i in c]
-            + [f"stamp_s_{i}" for i in s] + [f"stamp_{tag}" for tag in MEASURED_TAGS]
-            + ["cam_age", "sensors_used", "events"]
-            + list(extra_columns)
-        )
+        self.columns: list[str] = log_columns(n_sensors, n_cables, extra_columns)
         self._n_extra = len(extra_columns)
         self.write_time = 0.0
         """Seconds spent formatting and writing rows to disk (the CSV's cost)."""
@@ -122,8 +113,8 @@ class RunLog:
         self._nan_pose = np.full(12, np.nan)
         self._nan_cables = np.full(n_cables, np.nan)
         self._nan_sensors = np.full(n_sensors, np.nan)
-        self._surface: Any = None
-        self._robot: Any = None
+        self._surface: Any = surface
+        self._robot: Any = robot
         if path is not None:
             self._file = open(path, "w", newline="", encoding="utf-8")  # noqa: SIM115
             self._writer = csv.writer(self._file)
@@ -131,24 +122,28 @@ class RunLog:
 
     # -- recording ----------------------------------------------------------------------------
 
-    def record(self, t: float, world: World, meas: Measurements, out: ControlOutput,
-               commanded_lengths: np.ndarray, true_distances: np.ndarray | None = None) -> None:
-        """Append one tick.
-
-        Args:
-            t: time (s).
-            world: the truth.
-            meas: what the controller received.
-            out: what it commanded.
-            commanded_lengths: integral of the command (m).
-            true_distances: what the beams saw with no error at this tick (m), when the
-                sensors sampled; the beam ground truth (``strue_*``, ``dist_err``,
-                ``incompat``) is NaN on the other ticks.
-        """
+    @classmethod
+    def for_world(cls, world: World, path: str | Path | None = None, *,
+                  desired_distance: float = 0.2, flush_every: int = 60) -> RunLog:
+        """The log of a run in ``world``: its sensors, cables, plant columns, true robot and
+        the surface its beams hit."""
         plant = world.plant
-        pose = plant.pose
-        if self._surface is None:
-            self._surface, self._robot = world.surface, plant.robot
+        return cls(world.sensors.positions.shape[0], plant.robot.n_cables, path=path,
+                   desired_distance=desired_distance, flush_every=flush_every,
+                   extra_columns=plant.diagnostic_names, robot=plant.robot,
+                   surface=world.beam_surface)
+
+    # -- recording ----------------------------------------------------------------------------
+
+    def record(self, tick: TickRecord) -> None:
+        """Append one tick (the :class:`~cdprfollow.sim.record.Recorder` protocol).
+
+        The beam ground truth (``strue_*``, ``dist_err``, ``incompat``) is NaN on the ticks
+        where the sensors did not sample (``tick.true_distances`` is None).
+        """
+        t, meas, out = tick.time, tick.measurements, tick.output
+        commanded_lengths, true_distances = tick.commanded_lengths, tick.true_distances
+        pose = tick.pose
         if true_distances is not None:
             true_d = np.asarray(true_distances, dtype=float)
             dist_err = float(np.mean(true_d) - self.desired_distance)
@@ -156,7 +151,7 @@ class RunLog:
         else:
             true_d = np.full(self.n_sensors, np.nan)
             dist_err = incompat = float("nan")
-        target_true = world.tag_poses.get("target")
+        target_true = tick.target_pose
         estimate = meas.tags.get("target")
         if estimate is not None and estimate is not self._target_estimate:
             # cache what depends only on the (held) target estimate
@@ -193,7 +188,7 @@ class RunLog:
         parts = [
             [t, PHASES[out.phase]], pose[:3, :3].ravel(), pose[:3, 3], cam,
             meas.distances, true_d, [dist_err, np.nan], out.e1, out.e2, wp,
-            out.cable_velocity, commanded_lengths, self._nan_cables, plant.tensions,
+            out.cable_velocity, commanded_lengths, self._nan_cables, tick.tensions,
             [incompat, out.saturation], gt, vis_p, rel, *received,
             self._nan_cables if meas.tensions is None else meas.tensions,
             self._nan_cables if meas.cable_lengths is None else meas.cable_lengths,
@@ -201,7 +196,7 @@ class RunLog:
             [out.camera_age, _sensor_mask(out.sensors_in_use), len(out.events)],
         ]
         if self._n_extra:
-            parts.append(plant.diagnostics())
+            parts.append(tick.diagnostics)
         self._raw.append(np.concatenate(parts))
         if self._writer is not None and len(self._raw) - self._written >= self._flush_every:
             self.flush()
@@ -293,6 +288,11 @@ class RunLog:
     def __len__(self) -> int:
         return len(self._raw)
 
+    def as_columns(self) -> dict[str, np.ndarray]:
+        """Every column by name (views of :meth:`array`), as :func:`read_csv_log` gives them."""
+        data = self.array()
+        return {name: data[:, i] for i, name in enumerate(self.columns)}
+
 
 def _sensor_mask(mask: np.ndarray | None) -> float:
     """Bit i set for sensor i + 1 in use (NaN when the controller did not say)."""
@@ -366,6 +366,16 @@ def _tilt(pose: np.ndarray, surface: Any) -> float:
 
 
 def read_csv_log(path: str | Path) -> dict[str, np.ndarray]:
-    """Read a run's ``log.csv`` back as a dict of columns."""
+    """Read a run's ``log.csv`` back as a dict of columns (the MCAP writer takes it as is).
+
+    Raises:
+        CdprFollowError: a column of :data:`~cdprfollow.sim.record.LOG_COLUMNS` is missing
+            (not a run log).
+    """
     data = np.genfromtxt(path, delimiter=",", names=True)
-    return {name: np.asarray(data[name]) for name in data.dtype.names}
+    columns = {name: np.asarray(data[name]) for name in data.dtype.names}
+    missing = [c for c in log_columns(*counts(columns)) if c not in columns]
+    if missing:
+        raise CdprFollowError(f"{path}: not a run log: no column {missing[0]!r} "
+                              f"({len(missing)} of its columns missing)")
+    return columns

@@ -28,9 +28,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from cdprfollow.errors import ScenarioError
-from cdprfollow.study.log import MEASURED_TAGS, PHASES
-
-_POSE = ("x", "y", "z", "qw", "qx", "qy", "qz")
+from cdprfollow.sim.record import MEASURED_TAGS, PHASES, group_columns
 
 ALIASES = {"time": "t", "d": "s", "mp": "meas_mp", "start": "meas_start",
            "target": "meas_target", "winch": "meas_winch"}
@@ -167,7 +165,7 @@ def read_log(path: str | Path, n_sensors: int, n_cables: int) -> RecordedLog:
     distances = _group(cols, "s", n_sensors)
     if distances is None or distances.shape[1] != n_sensors:
         missing.append(f"s_1 … s_{n_sensors}")
-    mp_cols = [f"meas_mp_{k}" for k in _POSE]
+    mp_cols = group_columns("meas_mp", n_sensors, n_cables)
     if not all(c in cols for c in mp_cols):
         missing.append("meas_mp_x, _y, _z, _qw, _qx, _qy, _qz")
     if missing:
@@ -179,7 +177,7 @@ def read_log(path: str | Path, n_sensors: int, n_cables: int) -> RecordedLog:
         raise ScenarioError(f"replay: {path}: column t must be finite and non-decreasing")
     tags = {}
     for name in MEASURED_TAGS:
-        names = [f"meas_{name}_{k}" for k in _POSE]
+        names = group_columns(f"meas_{name}", n_sensors, n_cables)
         if all(c in cols for c in names):
             tags[name] = poses_from_columns(np.column_stack([cols[c] for c in names]))
 
@@ -196,8 +194,9 @@ def read_log(path: str | Path, n_sensors: int, n_cables: int) -> RecordedLog:
                        tensions=cables("meas_tension"), winch=cables("meas_winch"),
                        commands=cables("u"), e1=_group(cols, "e1", n_sensors),
                        e2=_group(cols, "e2", 6), distance_stamps=_group(cols, "stamp_s", n_sensors),
-                       tag_stamps={k: cols[f"stamp_{k}"] for k in MEASURED_TAGS
-                                   if f"stamp_{k}" in cols})
+                       tag_stamps={k: cols[c] for k in MEASURED_TAGS
+                                   for c in group_columns(f"stamp_{k}", n_sensors, n_cables)
+                                   if c in cols})
 
 
 def hold_last(values: np.ndarray) -> np.ndarray:
@@ -473,7 +472,8 @@ def write_outputs(result: ReplayResult, make_figures: bool = True) -> None:
     rec = result.log.commands
     if rec is not None:
         header += [f"recorded_u_{i}" for i in range(1, m + 1)]
-    from cdprfollow.study.files import atomic_path, events_csv, write_json_atomic, write_text_atomic
+    from cdprfollow.files import atomic_path, write_json_atomic, write_text_atomic
+    from cdprfollow.study.files import events_csv
 
     with atomic_path(out / "commands.csv") as tmp, \
             open(tmp, "w", newline="", encoding="utf-8") as f:
@@ -604,7 +604,7 @@ def write_replay_report(out_dir: Path, summary: dict[str, Any]) -> tuple[Path, P
     md += ["", "## Figures", ""] + [f"### {title}\n\n![{title}]({name})\n"
                                     for name, title in FIGURES if (out_dir / name).exists()]
     md_path = out_dir / "replay.md"
-    from cdprfollow.study.files import write_text_atomic
+    from cdprfollow.files import write_text_atomic
 
     write_text_atomic(md_path, "\n".join(md) + "\n")
     body = ["<p class=lead>The recorded measurements fed through the controller with this "

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from cdprfollow.study.files import write_text_atomic
+from cdprfollow.files import write_text_atomic
 from cdprfollow.study.metrics import PAPER
 
 

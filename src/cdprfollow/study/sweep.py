@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from cdprfollow.errors import CdprFollowError
-from cdprfollow.study.files import write_text_atomic
+from cdprfollow.files import write_text_atomic
 
 CONNECT_TIMEOUT = "10s"
 """How long ``--scheduler`` waits for the Dask scheduler to answer."""

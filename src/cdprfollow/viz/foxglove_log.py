@@ -27,6 +27,12 @@ Topics (message encoding in brackets):
 Beside ``run.mcap``, ``foxglove_layout.json`` (Foxglove SDK layout format) arranges a 3D
 panel and plots of e1, e2, the commands and the tensions (:func:`layout_json`).
 
+The writer takes a :class:`StaticScene` (built by the study side from a run's world,
+:func:`cdprfollow.study.experiment.experiment_scene`, or by hand) and the log's columns as a
+mapping of arrays (:meth:`cdprfollow.study.log.RunLog.as_columns`, or
+:func:`cdprfollow.study.log.read_csv_log` of a ``log.csv``), named by
+:data:`cdprfollow.sim.record.LOG_COLUMNS`.
+
 Timestamps are the simulated time: log time = t in nanoseconds (a run starts at 0 s, shown
 by Foxglove as 1970-01-01 00:00:00 UTC).
 
@@ -36,6 +42,7 @@ Foxglove SDK); :func:`available` says whether it is installed.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from dataclasses import dataclass, field
@@ -45,12 +52,11 @@ from typing import TYPE_CHECKING, Any, Mapping
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from cdprfollow.study.log import PHASES
+from cdprfollow.files import atomic_path, write_text_atomic
+from cdprfollow.sim.record import PHASES, counts, group
 
 if TYPE_CHECKING:
     from cdprfollow.model.cdpr import Cdpr
-    from cdprfollow.study.build import Experiment
-    from cdprfollow.study.log import RunLog
     from cdprfollow.sim.surfaces import Surface
 
 INSTALL_HINT = "pip install 'cdpr-follow[foxglove]'"
@@ -242,24 +248,6 @@ def static_scene(robot: Cdpr, surface: Surface | None, sensor_positions: np.ndar
         tag_sizes=dict(tag_sizes or {}),
         mp_tag_mounting=np.eye(4) if mp_tag_mounting is None else np.asarray(mp_tag_mounting),
         camera_pose=camera_pose, surface_mesh=mesh, path=path)
-
-
-def experiment_scene(exp: Experiment, path: np.ndarray | None = None) -> StaticScene:
-    """The static scene of a built experiment: true robot, true surface, true tags."""
-    s = exp.scenario
-    w = exp.world
-    spec = getattr(w.camera, "spec", None)
-    surface = w.surface
-    if not hasattr(surface, "height") or type(surface).__name__ == "MujocoGeometry":
-        from cdprfollow.study.build import build_surface
-
-        surface = build_surface(s)
-    return static_scene(
-        w.plant.robot, surface, w.sensors.positions, tag_poses=w.tag_poses,
-        tag_sizes={"start": s.tags.start.size, "target": s.tags.target.size,
-                   "mp": s.tags.mp_size},
-        mp_tag_mounting=w.mp_tag_mounting,
-        camera_pose=getattr(spec, "pose", None), path=path)
 
 
 # -- the publisher ---------------------------------------------------------------------------
@@ -517,10 +505,9 @@ def _translation(x: float, y: float, z: float) -> np.ndarray:
 # -- from a run log ---------------------------------------------------------------------------
 
 
-def _pose_from(data: np.ndarray, index: Mapping[str, int], prefix: str) -> np.ndarray:
+def _pose_from(columns: Mapping[str, np.ndarray], prefix: str) -> np.ndarray:
     """(k, 4, 4) poses from the ``prefix_x … prefix_qz`` columns (NaN rows stay NaN)."""
-    cols = [index[f"{prefix}_{k}"] for k in ("x", "y", "z", "qw", "qx", "qy", "qz")]
-    block = data[:, cols]
+    block = group(columns, prefix, 0, 0)
     out = np.full((block.shape[0], 4, 4), np.nan)
     ok = np.all(np.isfinite(block), axis=1)
     out[:, 3] = [0.0, 0.0, 0.0, 1.0]
@@ -531,35 +518,38 @@ def _pose_from(data: np.ndarray, index: Mapping[str, int], prefix: str) -> np.nd
     return out
 
 
-def ticks_from_log(log: RunLog) -> list[Tick]:
-    """The drawn ticks of a run log."""
-    data = log.array()
-    idx = log.index
+def ticks_from_columns(columns: Mapping[str, np.ndarray]) -> list[Tick]:
+    """The drawn ticks of a run log's columns (name → (ticks,) array, as
+    :meth:`RunLog.as_columns <cdprfollow.study.log.RunLog.as_columns>` or
+    :func:`~cdprfollow.study.log.read_csv_log` give them)."""
+    n, m = counts(columns)
 
-    def group(name: str) -> np.ndarray:
-        return log[name]
+    def cols(name: str) -> np.ndarray:
+        return group(columns, name, n, m)
 
-    poses = _pose_from(data, idx, "true")
-    estimates = _pose_from(data, idx, "cam")
-    tensions, s, strue = group("tension"), group("s"), group("strue")
-    e1, e2, u = group("e1"), group("e2"), group("u")
-    wp = data[:, [idx["wp_x"], idx["wp_y"], idx["wp_z"]]]
+    poses = _pose_from(columns, "true")
+    estimates = _pose_from(columns, "cam")
+    tensions, s, strue = cols("tension"), cols("s"), cols("strue")
+    e1, e2, u = cols("e1"), cols("e2"), cols("u")
+    wp = cols("wp")
+    t, phase, saturation, dist_err = cols("t"), cols("phase"), cols("saturation"), \
+        cols("dist_err")
     ticks = []
-    for k in range(data.shape[0]):
+    for k in range(t.shape[0]):
         est = estimates[k] if np.all(np.isfinite(estimates[k])) else None
         ticks.append(Tick(
-            t=float(data[k, idx["t"]]), phase=_PHASE_NAMES.get(int(data[k, idx["phase"]]), "?"),
+            t=float(t[k]), phase=_PHASE_NAMES.get(int(phase[k]), "?"),
             pose=poses[k], estimate=est, tensions=tensions[k], distances=s[k],
             true_distances=strue[k], e1=e1[k], e2=e2[k], cable_velocity=u[k],
-            saturation=float(data[k, idx["saturation"]]),
+            saturation=float(saturation[k]),
             waypoint=wp[k] if np.all(np.isfinite(wp[k])) else None,
-            dist_err=float(data[k, idx["dist_err"]])))
+            dist_err=float(dist_err[k])))
     return ticks
 
 
-def planned_path(log: RunLog) -> np.ndarray | None:
+def planned_path(columns: Mapping[str, np.ndarray]) -> np.ndarray | None:
     """The waypoints the controller followed (F_w, m), without repeats; None if none."""
-    wp = np.column_stack([log["wp_x"], log["wp_y"], log["wp_z"]])
+    wp = group(columns, "wp", 0, 0)
     wp = wp[np.all(np.isfinite(wp), axis=1)]
     if wp.shape[0] < 2:
         return None
@@ -580,8 +570,6 @@ def write_mcap(path: str | Path, scene: StaticScene, ticks: list[Tick],
     Returns:
         The path written.
     """
-    from cdprfollow.study.files import atomic_path
-
     fg = _import_foxglove()
     path = Path(path)
     with atomic_path(path) as tmp:
@@ -598,15 +586,23 @@ def write_mcap(path: str | Path, scene: StaticScene, ticks: list[Tick],
     return path
 
 
-def write_run_mcap(exp: Experiment, log: RunLog, path: str | Path) -> Path:
-    """Write a finished run's ``run.mcap`` (see the module's docstring for its topics)."""
-    s = exp.scenario
-    scene = experiment_scene(exp, planned_path(log))
-    meta = {"scenario": s.name, "seed": str(s.simulation.seed),
-            "duration_s": f"{s.simulation.duration:g}", "frames": json.dumps(FRAMES),
+def write_run_mcap(scene: StaticScene, columns: Mapping[str, np.ndarray], path: str | Path,
+                   metadata: Mapping[str, str] | None = None) -> Path:
+    """Write a finished run's ``run.mcap`` (see the module's docstring for its topics).
+
+    Args:
+        scene: what does not move; without a path, the waypoints of the log are drawn
+            (:func:`planned_path`).
+        columns: the run log's columns by name.
+        path: the ``.mcap`` file to write.
+        metadata: more key–value strings of the ``"run"`` metadata record (scenario, seed…).
+    """
+    if scene.path is None:
+        scene = dataclasses.replace(scene, path=planned_path(columns))
+    meta = {**(metadata or {}), "frames": json.dumps(FRAMES),
             "tension_colours": f"green at {scene.tension_limits[0]:g} N, red at "
                                f"{scene.tension_limits[1]:g} N"}
-    return write_mcap(path, scene, ticks_from_log(log), meta)
+    return write_mcap(path, scene, ticks_from_columns(columns), meta)
 
 
 def layout_json(n_sensors: int, n_cables: int) -> str | None:
@@ -647,17 +643,17 @@ def mcap_note(out_dir: Path) -> str:
     return f"run.mcap not written: the Foxglove SDK is not installed ({INSTALL_HINT})."
 
 
-def run_mcap(exp: Experiment, log: RunLog, out_dir: Path) -> str:
-    """Write ``out_dir / "run.mcap"`` if the Foxglove SDK is installed (else remove a stale
-    one) and return the line that says so (:func:`mcap_note`)."""
+def run_mcap(scene: StaticScene, columns: Mapping[str, np.ndarray], out_dir: Path,
+             metadata: Mapping[str, str] | None = None) -> str:
+    """Write ``out_dir / "run.mcap"`` (:func:`write_run_mcap`) and its layout if the Foxglove
+    SDK is installed (else remove stale ones) and return the line that says so
+    (:func:`mcap_note`)."""
     path = Path(out_dir) / "run.mcap"
     layout = Path(out_dir) / "foxglove_layout.json"
     if available():
-        write_run_mcap(exp, log, path)
-        text = layout_json(log.n_sensors, log.n_cables)
+        write_run_mcap(scene, columns, path, metadata)
+        text = layout_json(*counts(columns))
         if text is not None:
-            from cdprfollow.study.files import write_text_atomic
-
             write_text_atomic(layout, text + "\n")
     else:
         for stale in (path, layout):

@@ -18,11 +18,10 @@ from typing import TYPE_CHECKING, Any, Callable
 import numpy as np
 
 from cdprfollow.errors import ScenarioError
-from cdprfollow.viz.foxglove_log import FoxglovePublisher, Tick, _import_foxglove, experiment_scene
+from cdprfollow.viz.foxglove_log import FoxglovePublisher, StaticScene, Tick, _import_foxglove
 
 if TYPE_CHECKING:
     from cdprfollow.control.controller import ControlOutput
-    from cdprfollow.study.build import Experiment
 
 DEFAULT_PORT = 8765
 """Foxglove's usual WebSocket port."""
@@ -42,7 +41,8 @@ class LiveView:
     """A Foxglove WebSocket server fed by a running simulation.
 
     Use as a context manager (the server is stopped on exit), and pass it to
-    :func:`cdprfollow.study.experiment.run_experiment` as ``live=``.
+    :func:`cdprfollow.study.experiment.run_experiment` as ``live=`` (which feeds it through
+    :meth:`bind`).
 
     Args:
         port: TCP port (0: any free port; :attr:`port` tells which).
@@ -106,33 +106,29 @@ class LiveView:
 
     # -- the run -------------------------------------------------------------------------------
 
-    def bind(self, exp: Experiment) -> Callable[[float, ControlOutput], None]:
-        """Prepare for a built experiment; return the per-tick callback of the loop."""
+    def bind(self, scene: StaticScene, tick: Callable[[float, ControlOutput], Tick],
+             planned_path: Callable[[], np.ndarray | None] | None = None
+             ) -> Callable[[float, ControlOutput], None]:
+        """Prepare for a run; return the per-tick callback of the loop.
+
+        Args:
+            scene: what does not move.
+            tick: what to draw at a control tick, from its time (s) and the controller's
+                output (the truth comes from the caller's world).
+            planned_path: the path to draw (F_w, m), or None; asked at every tick, the
+                scene is sent again when it returns a new array.
+        """
         self.start()
-        self._publisher = FoxglovePublisher(self._context, experiment_scene(exp))
-        controller = exp.controller
-        world = exp.world
-        desired = exp.scenario.task.desired_distance
-        sensors = world.sensors
+        self._publisher = FoxglovePublisher(self._context, scene)
         last_path: list[Any] = [None]
 
         def on_tick(t: float, out: ControlOutput) -> None:
             assert self._publisher is not None
-            traj = controller.trajectory
-            if traj is not None and traj is not last_path[0]:
-                last_path[0] = traj
-                self._publisher.set_path(np.array([traj.start_position, traj.goal_position]))
-            plant = world.plant
-            pose = plant.pose
-            true_d = sensors.true_distances(pose, world.surface)
-            wp = out.waypoint.position if out.waypoint is not None else None
-            self._publisher.publish(Tick(
-                t=t, phase=out.phase, pose=pose, estimate=out.platform_pose,
-                tensions=np.asarray(plant.tensions, dtype=float),
-                distances=np.asarray(out.e1, dtype=float) + desired, true_distances=true_d,
-                e1=out.e1, e2=out.e2, cable_velocity=out.cable_velocity,
-                saturation=out.saturation, waypoint=wp,
-                dist_err=float(np.mean(true_d) - desired)))
+            path = planned_path() if planned_path is not None else None
+            if path is not None and path is not last_path[0]:
+                last_path[0] = path
+                self._publisher.set_path(path)
+            self._publisher.publish(tick(t, out))
             self.ticks += 1
             self._pace(t)
 
