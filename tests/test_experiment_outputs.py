@@ -114,3 +114,57 @@ def test_same_seed_same_run() -> None:
     b = run_experiment(load_scenario("acrobot", SHORT)).metrics
     for key in ("final_distance_error_mm", "vision_position_error_mm", "tension_min_n"):
         assert a[key] == b[key]
+
+
+class _ListRecorder:
+    """The smallest recorder: a list of the loop's ticks (no RunLog)."""
+
+    def __init__(self) -> None:
+        self.ticks: list = []
+        self.flushes = 0
+
+    def record(self, tick) -> None:
+        self.ticks.append(tick)
+
+    def flush(self) -> None:
+        self.flushes += 1
+
+
+def test_the_loop_records_into_any_recorder() -> None:
+    """The loop hands a recorder one TickRecord per tick, knowing nothing of RunLog; a RunLog
+    fed those records afterwards holds exactly the log of a run recorded directly."""
+    from cdprfollow.sim.record import TickRecord
+    from cdprfollow.sim.world import simulate as loop
+    from cdprfollow.study.experiment import simulate
+    from cdprfollow.study.log import RunLog
+
+    scenario = load_scenario("acrobot", SHORT)
+    exp = build_experiment(scenario)
+    recorder = _ListRecorder()
+    assert loop(exp.world, exp.controller, 3.0, exp.rates, recorder) is recorder
+    ticks = recorder.ticks
+    assert recorder.flushes == 1 and len(ticks) == 31
+    assert all(isinstance(k, TickRecord) for k in ticks)
+    np.testing.assert_allclose([k.time for k in ticks], np.arange(31) * 0.1)
+    assert ticks[0].true_distances.shape == (3,)  # the beams' truth (sensor ticks)
+    assert not np.array_equal(ticks[0].pose, ticks[-1].pose)  # snapshots, not the plant's own
+    # the records hold everything the log needs
+    replayed = RunLog.for_world(exp.world, desired_distance=scenario.task.desired_distance)
+    for k in ticks:
+        replayed.record(k)
+    again = build_experiment(scenario)
+    direct = simulate(again.world, again.controller, 3.0, again.rates,
+                      RunLog.for_world(again.world,
+                                       desired_distance=scenario.task.desired_distance))
+    assert replayed.columns == direct.columns
+    np.testing.assert_array_equal(replayed.array(), direct.array())
+    assert loop(again.world, again.controller, 0.2, again.rates) is None  # nothing recorded
+
+
+def test_read_csv_log_refuses_a_file_that_is_not_a_run_log(tmp_path: Path) -> None:
+    from cdprfollow.errors import CdprFollowError
+
+    path = tmp_path / "other.csv"
+    path.write_text("t,s_1,u_1\n0.0,0.2,0.0\n1.0,0.2,0.0\n", encoding="utf-8")
+    with pytest.raises(CdprFollowError, match="not a run log: no column 'phase'"):
+        read_csv_log(path)

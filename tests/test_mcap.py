@@ -174,3 +174,36 @@ def test_layout_plots_topics_of_the_file(run) -> None:
     assert '"ThreeDee"' in text and '"Plot"' in text
     values = [v for v in __import__("re").findall(r'"value": "([^"]+)"', text)]
     assert values and all(v.split(".")[0] in foxglove_log.TOPICS for v in values)
+
+
+def test_the_writer_needs_no_experiment(tmp_path) -> None:
+    """A StaticScene built by hand and a mapping of columns (the log's table) are all the
+    MCAP writer takes: no Experiment, no RunLog."""
+    from cdprfollow.model.robots import acrobot
+    from cdprfollow.sim.record import log_columns
+    from cdprfollow.sim.surfaces import Plane
+
+    robot = acrobot()
+    sensors = np.array([[0.05, 0.0, 0.0], [-0.05, 0.04, 0.0], [-0.05, -0.04, 0.0]])
+    scene = foxglove_log.static_scene(robot, Plane(point=(0, 0, 0), normal=(0, 0, 1)),
+                                      sensors, tag_sizes={"mp": 0.064})
+    assert isinstance(scene, foxglove_log.StaticScene) and scene.surface_mesh is not None
+    k = 5
+    columns = {name: np.full(k, np.nan) for name in log_columns(3, robot.n_cables)}
+    columns["t"] = np.arange(k) * 0.1
+    columns["phase"] = np.zeros(k)
+    for axis, value in zip(("x", "y", "z", "qw", "qx", "qy", "qz"), (0.6, 0.5, 0.25, 0, 1, 0, 0)):
+        columns[f"true_{axis}"] = np.full(k, float(value))
+    for i in range(1, robot.n_cables + 1):
+        columns[f"tension_{i}"] = np.linspace(5.0, 10.0, k)
+        columns[f"u_{i}"] = np.zeros(k)
+    columns["wp_x"], columns["wp_y"], columns["wp_z"] = (np.linspace(0.5, 0.7, k),
+                                                        np.full(k, 0.5), np.full(k, 0.2))
+    path = foxglove_log.write_run_mcap(scene, columns, tmp_path / "run.mcap",
+                                       {"scenario": "by hand"})
+    _, messages, metadata = _read(path)
+    topics = [m[0] for m in messages]
+    for topic in ("/tf", "/scene/robot", *foxglove_log.SERIES_TOPICS):
+        assert topics.count(topic) == k
+    assert topics.count("/scene/static") == 1  # sent once per second of a 0.4 s run
+    assert metadata["run"]["scenario"] == "by hand" and "frames" in metadata["run"]
