@@ -236,6 +236,10 @@ class RunLog:
             i += 12
         block = np.hstack([raw[:, :2], true_p, _quaternions(true_r), cam_p, _quaternions(cam_r),
                            middle, vis_tu, *received, raw[:, i:]])
+        if block.shape[1] != len(self.columns):
+            raise CdprFollowError(f"run log: a row has {block.shape[1]} values for "
+                                  f"{len(self.columns)} columns (LOG_COLUMNS and "
+                                  f"RunLog.record disagree)")
         self._blocks.append(block)
         self._derived = len(self._raw)
 
