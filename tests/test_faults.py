@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 
 from cdprfollow.control.controller import Measurements, SurfaceFollowingController
-from cdprfollow.study.experiment import build_experiment, mp_tag_mounting, nominal_robot
+from cdprfollow.study.build import build_experiment, mp_tag_mounting, nominal_robot
 from cdprfollow.sim.faults import FaultInjector, FaultSpec
 from cdprfollow.errors import ModelError
 from cdprfollow.study.log import PHASES
 from cdprfollow.study.scenario import load_scenario
-from cdprfollow.sim.world import simulate
+from cdprfollow.study.experiment import simulate
 
 
 def run(*overrides: str, duration: float = 26.0):

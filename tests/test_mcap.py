@@ -12,7 +12,7 @@ pytest.importorskip("foxglove", reason="needs the foxglove extra (Foxglove SDK)"
 reader_mod = pytest.importorskip("mcap.reader", reason="needs the mcap package")
 
 from cdprfollow.viz import foxglove_log  # noqa: E402
-from cdprfollow.study.experiment import run_experiment  # noqa: E402
+from cdprfollow.study.experiment import experiment_scene, run_experiment  # noqa: E402
 from cdprfollow.study.scenario import load_scenario  # noqa: E402
 
 
@@ -102,8 +102,8 @@ def test_tension_colours_go_green_to_red() -> None:
 
 def test_scene_holds_the_robot_surface_and_path(run) -> None:
     result, _ = run
-    scene = foxglove_log.experiment_scene(result.experiment,
-                                          foxglove_log.planned_path(result.log))
+    scene = experiment_scene(result.experiment,
+                             foxglove_log.planned_path(result.log.as_columns()))
     assert scene.exit_points.shape == (8, 3)
     vertices, indices = scene.surface_mesh
     assert indices.size % 3 == 0 and indices.max() < len(vertices)
@@ -120,7 +120,8 @@ def test_without_the_sdk_the_run_says_so(run, tmp_path, monkeypatch) -> None:
     stale = tmp_path / "run.mcap"
     stale.write_bytes(b"old")
     monkeypatch.setattr(foxglove_log, "available", lambda: False)
-    line = foxglove_log.run_mcap(result.experiment, result.log, tmp_path)
+    line = foxglove_log.run_mcap(experiment_scene(result.experiment), result.log.as_columns(),
+                                 tmp_path)
     assert not stale.exists()
     assert "not installed" in line and "cdpr-follow[foxglove]" in line
 
@@ -128,8 +129,8 @@ def test_without_the_sdk_the_run_says_so(run, tmp_path, monkeypatch) -> None:
 def test_drawn_cables_join_pulleys_to_anchors(run) -> None:
     """The cables drawn at each tick have the log's true geometric lengths."""
     result, _ = run
-    scene = foxglove_log.experiment_scene(result.experiment)
-    ticks = foxglove_log.ticks_from_log(result.log)
+    scene = experiment_scene(result.experiment)
+    ticks = foxglove_log.ticks_from_columns(result.log.as_columns())
     lengths = result.log["l"]
     for k in (0, len(ticks) // 2, len(ticks) - 1):
         pose = ticks[k].pose
@@ -173,3 +174,36 @@ def test_layout_plots_topics_of_the_file(run) -> None:
     assert '"ThreeDee"' in text and '"Plot"' in text
     values = [v for v in __import__("re").findall(r'"value": "([^"]+)"', text)]
     assert values and all(v.split(".")[0] in foxglove_log.TOPICS for v in values)
+
+
+def test_the_writer_needs_no_experiment(tmp_path) -> None:
+    """A StaticScene built by hand and a mapping of columns (the log's table) are all the
+    MCAP writer takes: no Experiment, no RunLog."""
+    from cdprfollow.model.robots import acrobot
+    from cdprfollow.sim.record import log_columns
+    from cdprfollow.sim.surfaces import Plane
+
+    robot = acrobot()
+    sensors = np.array([[0.05, 0.0, 0.0], [-0.05, 0.04, 0.0], [-0.05, -0.04, 0.0]])
+    scene = foxglove_log.static_scene(robot, Plane(point=(0, 0, 0), normal=(0, 0, 1)),
+                                      sensors, tag_sizes={"mp": 0.064})
+    assert isinstance(scene, foxglove_log.StaticScene) and scene.surface_mesh is not None
+    k = 5
+    columns = {name: np.full(k, np.nan) for name in log_columns(3, robot.n_cables)}
+    columns["t"] = np.arange(k) * 0.1
+    columns["phase"] = np.zeros(k)
+    for axis, value in zip(("x", "y", "z", "qw", "qx", "qy", "qz"), (0.6, 0.5, 0.25, 0, 1, 0, 0)):
+        columns[f"true_{axis}"] = np.full(k, float(value))
+    for i in range(1, robot.n_cables + 1):
+        columns[f"tension_{i}"] = np.linspace(5.0, 10.0, k)
+        columns[f"u_{i}"] = np.zeros(k)
+    columns["wp_x"], columns["wp_y"], columns["wp_z"] = (np.linspace(0.5, 0.7, k),
+                                                        np.full(k, 0.5), np.full(k, 0.2))
+    path = foxglove_log.write_run_mcap(scene, columns, tmp_path / "run.mcap",
+                                       {"scenario": "by hand"})
+    _, messages, metadata = _read(path)
+    topics = [m[0] for m in messages]
+    for topic in ("/tf", "/scene/robot", *foxglove_log.SERIES_TOPICS):
+        assert topics.count(topic) == k
+    assert topics.count("/scene/static") == 1  # sent once per second of a 0.4 s run
+    assert metadata["run"]["scenario"] == "by hand" and "frames" in metadata["run"]

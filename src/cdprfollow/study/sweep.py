@@ -40,8 +40,8 @@ from typing import Any
 import numpy as np
 
 from cdprfollow.errors import CdprFollowError
+from cdprfollow.files import write_text_atomic
 from cdprfollow.study import rundir
-from cdprfollow.study.files import write_text_atomic
 
 CONNECT_TIMEOUT = "10s"
 """How long ``--scheduler`` waits for the Dask scheduler to answer."""
