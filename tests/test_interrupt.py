@@ -4,6 +4,7 @@ final files are written atomically."""
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -12,10 +13,110 @@ from pathlib import Path
 
 import pytest
 
+from cdprfollow import cli
+from cdprfollow.errors import RunInterrupted
 from cdprfollow.files import atomic_path, write_text_atomic
+from cdprfollow.study import rundir
+from cdprfollow.study.rundir import LOCK_NAME
 from cdprfollow.study.files import events_csv, read_events_csv
 from cdprfollow.study.log import read_csv_log
 from cdprfollow.control.monitoring import FaultEvent
+
+
+def _temporaries(out: Path) -> list[str]:
+    """Hidden files left in a run directory, but its lock (which stays, by design)."""
+    return [p.name for p in out.iterdir() if p.name.startswith(".") and p.name != LOCK_NAME]
+
+
+SHORT = ["--set", "simulation.duration=6", "--set", "trajectory.start_time=4"]
+
+
+def _signal_in(monkeypatch, target: object, name: str, sig: signal.Signals) -> None:
+    """Replace ``target.name`` by a wrapper that sends ``sig`` to this process first."""
+    original = getattr(target, name)
+
+    def wrapper(*args, **kwargs):
+        os.kill(os.getpid(), sig)
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(target, name, wrapper)
+
+
+@pytest.mark.parametrize("phase,target,name", [
+    ("loop", "cdprfollow.study.experiment", "simulate_loop"),
+    ("metrics", "cdprfollow.study.experiment", "compute_metrics"),
+    ("mcap", "cdprfollow.viz.foxglove_log", "run_mcap"),
+    ("figures", "cdprfollow.study.experiment", "draw_figures"),
+    ("report", "cdprfollow.study.experiment", "write_report"),
+])
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_in_any_phase_leaves_an_interrupted_metrics_json(
+        tmp_path: Path, monkeypatch, capsys, phase: str, target: str, name: str,
+        sig: signal.Signals) -> None:
+    """The interrupted-run contract (docs/faults.md) holds in every phase of a run."""
+    import importlib
+
+    _signal_in(monkeypatch, importlib.import_module(target), name, sig)
+    out = tmp_path / "run"
+    code = cli.main(["run", "--out", str(out), *SHORT])
+    err = capsys.readouterr().err
+    assert code == 128 + sig, err
+    assert "Traceback" not in err and f"interrupted by {sig.name}" in err
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["interrupted"] is True and metrics["phase"] == phase
+    assert metrics["signal"] == sig.name and metrics["passed"] is False
+    assert read_csv_log(out / "log.csv")["t"].size == metrics["ticks"]
+    assert not _temporaries(out)
+
+
+def test_a_forced_run_that_is_interrupted_never_keeps_the_old_metrics(
+        tmp_path: Path, monkeypatch, capsys) -> None:
+    out = tmp_path / "run"
+    assert cli.main(["run", "--out", str(out), "--no-figures", *SHORT]) == 0
+    (out / "old-figure.png").write_bytes(b"old")
+    _signal_in(monkeypatch, __import__("cdprfollow.study.experiment").study.experiment,
+               "simulate_loop", signal.SIGTERM)
+    assert cli.main(["run", "--out", str(out), "--force", *SHORT]) == 143
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["interrupted"] is True          # the new run's, not the old one's
+    assert not (out / "old-figure.png").exists()   # the old run was cleared first
+    assert not (out / "scenario.json").exists()    # written after the loop: not yet
+
+
+def test_a_killed_runs_temporaries_are_cleaned_by_the_next_run(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    staging = out / ".staging"
+    staging.mkdir(parents=True)
+    (staging / ".run-abc.mcap").write_bytes(b"half")   # what a SIGKILL leaves
+    assert cli.main(["run", "--out", str(out), "--no-figures", *SHORT]) == 0
+    assert not _temporaries(out) and (out / "metrics.json").exists()
+
+
+def test_a_second_run_into_a_busy_directory_is_refused(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "run"
+    with rundir.locked(out):
+        code = cli.main(["run", "--out", str(out), "--no-figures", *SHORT])
+        err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "another cdpr-follow process" in err[0]
+    assert not (out / "log.csv").exists()
+
+
+def test_an_interrupted_sweep_keeps_whole_rows_and_resumes(tmp_path: Path) -> None:
+    from cdprfollow.study.sweep import load_results, run_sweep
+
+    out = tmp_path / "sw"
+    args = dict(overrides=("simulation.duration=6", "trajectory.start_time=4"), workers=1)
+
+    def kill_after_first(point, row):
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    with pytest.raises(RunInterrupted):
+        run_sweep("acrobot", {}, [0, 1, 2], out, on_row=kill_after_first, **args)
+    rows = load_results(out / "results.csv")
+    assert [r["status"] for r in rows] == ["ok"]
+    summary = run_sweep("acrobot", {}, [0, 1, 2], out, **args)
+    assert (summary.skipped, summary.ran) == (1, 2)
+    assert len(load_results(out / "results.csv")) == 3
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
@@ -43,7 +144,7 @@ def test_a_killed_run_keeps_a_readable_log(tmp_path: Path, sig: signal.Signals) 
     assert data["t"].size == metrics["ticks"] > 10
     assert data["t"][-1] == pytest.approx(metrics["simulated_time_s"])
     assert (out / "events.csv").exists()
-    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary files
+    assert not _temporaries(out)
 
 
 def test_atomic_write_replaces_or_keeps(tmp_path: Path) -> None:

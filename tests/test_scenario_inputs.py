@@ -84,6 +84,25 @@ def test_runs_over_the_limits_are_refused_before_they_start(tmp_path, capsys, ov
     with pytest.raises(ScenarioError, match=field):
         budget.check(s)
     assert budget.check(s, allow_large=True).exceeded()
+    line = _one_line_error(capsys, ["run", "--set", override, "--out", str(tmp_path / "o")])
+    assert "--allow-large" in line
+    assert not (tmp_path / "o" / "log.csv").exists()
+
+
+def test_the_api_applies_the_same_limits() -> None:
+    from cdprfollow import run_experiment
+
+    with pytest.raises(ScenarioError, match="--allow-large"):
+        run_experiment(load_scenario("acrobot", ["control.period=1e-7"]))
+
+
+def test_an_empty_out_is_refused(capsys) -> None:
+    for command in (["run"], ["sweep", "--seeds", "1"], ["compare", "--seeds", "1"],
+                    ["camera-accuracy"]):
+        with pytest.raises(SystemExit) as exc:
+            cli.main([*command, "--out", ""])
+        assert exc.value.code == 2
+        assert "empty path" in capsys.readouterr().err
 
 
 def test_replay_period_budget() -> None:

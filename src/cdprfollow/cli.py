@@ -22,14 +22,23 @@ from cdprfollow.errors import CdprFollowError, RunInterrupted
 EXIT_USAGE = 2
 
 
+def _out_dir(text: str) -> Path:
+    """``--out DIR``: a non-empty path (an empty one would write into the current directory)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("expected a directory, got an empty path")
+    return Path(text)
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
-    from cdprfollow.study.experiment import prepare_out_dir, run_experiment
+    from cdprfollow.study import budget
+    from cdprfollow.study.experiment import check_out_dir, run_experiment
     from cdprfollow.study.report import outcome_checks
     from cdprfollow.study.scenario import load_scenario
 
     scenario = load_scenario(args.scenario, args.set or (), seed=args.seed)
     out = Path(args.out)
-    prepare_out_dir(out, args.force)  # before anything runs
+    budget.check(scenario, allow_large=args.allow_large)  # before anything runs
+    check_out_dir(out, args.force)
     video = None
     if getattr(args, "video", None) is not None:
         from cdprfollow.viz.video import check_path, select_gl
@@ -46,8 +55,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(f"running {scenario.name} (seed {scenario.simulation.seed}, "
           f"{scenario.simulation.duration:g} s simulated) ...", flush=True)
     try:
-        result = run_experiment(scenario, out, force=True, make_figures=not args.no_figures,
-                                live=live)
+        result = run_experiment(scenario, out, force=args.force,
+                                make_figures=not args.no_figures, live=live,
+                                allow_large=args.allow_large)
     finally:
         if live is not None:
             live.close()
@@ -252,13 +262,17 @@ def build_parser() -> argparse.ArgumentParser:
                                      "sensor=2,start=12,duration=3}]' (docs/faults.md).")
     run.add_argument("scenario", nargs="?", default="acrobot",
                      help="built-in scenario name or path to a TOML file (default: acrobot)")
-    run.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    run.add_argument("--out", required=True, type=_out_dir, metavar="DIR",
+                     help="output directory")
     run.add_argument("--seed", type=int, default=None, help="override simulation.seed")
     run.add_argument("--set", action="append", metavar="KEY=VALUE",
                      help="override a scenario field by its dotted path, e.g. "
                           "--set task.gain_ratio=0.5 (repeatable)")
     run.add_argument("--force", action="store_true",
                      help="overwrite an output directory that already holds a run")
+    run.add_argument("--allow-large", action="store_true",
+                     help="lift the run limits (control ticks, samples, pre-flight waypoints, "
+                          "log size; docs/scenario.md) for a run that really needs more")
     run.add_argument("--no-figures", action="store_true",
                      help="skip the figures and the report (log and metrics only)")
     run.add_argument("--video", nargs="?", const="run.gif", default=None, metavar="FILE",
@@ -282,7 +296,8 @@ def build_parser() -> argparse.ArgumentParser:
                                     "commands.csv, figures against the recorded commands, "
                                     "replay.html/.md and replay.json.")
     rp.add_argument("log", metavar="LOG", help="log CSV, or a run directory holding log.csv")
-    rp.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    rp.add_argument("--out", required=True, type=_out_dir, metavar="DIR",
+                     help="output directory")
     rp.add_argument("--scenario", default=None, metavar="SCENARIO",
                     help="built-in scenario or TOML file giving the robot and the settings "
                          "(default: the run's scenario.json beside the log, else acrobot)")
@@ -320,7 +335,8 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--laws", default="gpm,gpm-classic,pbvs,ivw,gpm-full",
                       help="comma-separated laws; the first is the reference of the ratios "
                            "(default: gpm,gpm-classic,pbvs,ivw,gpm-full)")
-    cmp_.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    cmp_.add_argument("--out", required=True, type=_out_dir, metavar="DIR",
+                     help="output directory")
     cmp_.add_argument("--no-figures", action="store_true", help="skip comparison.png")
     _add_parallel_options(cmp_)
     cmp_.set_defaults(func=_cmd_compare)
@@ -334,7 +350,8 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--grid", action="append", metavar="KEY=V1,V2,...",
                     help="a scenario field and its values, e.g. camera.error_scale=0.5,1,2 "
                          "(repeatable: the grid is the product)")
-    sw.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    sw.add_argument("--out", required=True, type=_out_dir, metavar="DIR",
+                     help="output directory")
     sw.add_argument("--retry-failed", action="store_true",
                     help="run again the points recorded as errors")
     _add_parallel_options(sw)
@@ -348,7 +365,8 @@ def build_parser() -> argparse.ArgumentParser:
                                     "drawn per seed; writes camera_accuracy.csv and .png.")
     ca.add_argument("scenario", nargs="?", default="acrobot",
                     help="scenario whose camera intrinsics and errors are used")
-    ca.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    ca.add_argument("--out", required=True, type=_out_dir, metavar="DIR",
+                     help="output directory")
     ca.add_argument("--models", default="statistical,rendered",
                     help="comma-separated: statistical, rendered (default both)")
     ca.add_argument("--distances", default="1.0,1.25,1.5", help="tag distances (m)")

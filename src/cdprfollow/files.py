@@ -19,15 +19,24 @@ from typing import Any
 import numpy as np
 
 
+STAGING_NAME = ".staging"
+"""Folder of an output directory where temporaries are written (see :func:`atomic_path`)."""
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; rename it over ``path`` if the block succeeds.
+    """Yield a temporary path; rename it over ``path`` if the block succeeds.
 
-    The temporary file keeps ``path``'s suffix, so writers that choose a format from it
-    (matplotlib's ``savefig``) still do.
+    The temporary file is made in the directory's staging folder (:data:`STAGING_NAME`)
+    when it has one — a run's output directory does, and the next run empties it, so a
+    process killed mid-write leaves nothing beside the outputs — else beside ``path``. It
+    keeps ``path``'s suffix, so writers that choose a format from it (matplotlib's
+    ``savefig``) still do.
     """
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=path.suffix, dir=path.parent)
+    staging = path.parent / STAGING_NAME
+    folder = staging if staging.is_dir() else path.parent
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=path.suffix, dir=folder)
     os.close(fd)
     try:
         yield Path(tmp)

@@ -9,6 +9,7 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from collections.abc import Iterator
 from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
@@ -17,7 +18,7 @@ from threadpoolctl import threadpool_limits
 from cdprfollow.study import figures
 
 from cdprfollow.control.controller import ControlOutput, SurfaceFollowingController
-from cdprfollow.errors import RunInterrupted, ScenarioError
+from cdprfollow.errors import OutputError, RunInterrupted, ScenarioError
 from cdprfollow.sim.faults import SENSOR_FAULTS
 from cdprfollow.study.build import Experiment, build_experiment
 from cdprfollow.files import write_json_atomic, write_text_atomic
@@ -27,7 +28,8 @@ from cdprfollow.study.metrics import compute_metrics
 from cdprfollow.sim.plants import Plant
 from cdprfollow.study.report import outcome_checks, write_report
 from cdprfollow.study.scenario import Scenario
-from cdprfollow.study.signals import interruptible
+from cdprfollow.study import budget, rundir
+from cdprfollow.study.signals import deferred, interruptible
 from cdprfollow.sim.world import Rates, World
 from cdprfollow.sim.world import simulate as simulate_loop
 
@@ -83,25 +85,36 @@ def simulate(world: World, controller: SurfaceFollowingController, duration: flo
     return log
 
 
+def check_out_dir(out_dir: Path, force: bool) -> None:
+    """Refuse, before anything runs, an ``out_dir`` that holds a run (without ``force``),
+    is busy or cannot be written; nothing is removed here (that happens under the lock)."""
+    with rundir.locked(Path(out_dir)) as out:
+        if rundir.holds_run(out) and not force:
+            raise OutputError(f"--out {out}: already holds a run; choose another directory "
+                              f"or pass --force to overwrite it")
+
+
 def prepare_out_dir(out_dir: Path, force: bool) -> None:
-    """Create ``out_dir``; refuse one that already holds a run unless ``force``."""
-    if out_dir.exists() and not out_dir.is_dir():
-        raise ScenarioError(f"--out {out_dir}: exists and is not a directory")
-    if (out_dir / "metrics.json").exists() and not force:
-        raise ScenarioError(f"--out {out_dir}: already holds a run; choose another directory "
-                            f"or pass --force to overwrite it")
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        probe = out_dir / ".write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        raise ScenarioError(f"--out {out_dir}: not writable ({exc.strerror})") from None
+    """Make ``out_dir`` ready for a run: refuse one that holds a run unless ``force``, which
+    clears the old run first (:func:`cdprfollow.study.rundir.clear_run`). Call it while
+    holding the directory's lock."""
+    if rundir.holds_run(out_dir) and not force:
+        raise OutputError(f"--out {out_dir}: already holds a run; choose another directory "
+                          f"or pass --force to overwrite it")
+    if force:
+        rundir.clear_run(out_dir)
 
 
 def run_experiment(s: Scenario, out_dir: Path | None = None, *, force: bool = False,
-                   make_figures: bool = True, live: Any = None) -> RunResult:
+                   make_figures: bool = True, live: Any = None,
+                   allow_large: bool = False) -> RunResult:
     """Run a scenario; with ``out_dir``, write log, metrics, figures and report there.
+
+    With ``out_dir``, the run holds the directory's lock from start to end (a second run into
+    it stops at once), clears a previous run before writing (``force``), writes temporaries
+    into its staging folder, and — if SIGINT or SIGTERM arrives at any moment, in the loop
+    or while the outputs are written — leaves a ``metrics.json`` that says it was
+    interrupted and in which phase (docs/faults.md).
 
     Args:
         s: the scenario.
@@ -110,54 +123,86 @@ def run_experiment(s: Scenario, out_dir: Path | None = None, *, force: bool = Fa
         make_figures: draw the figures and the report (needs ``out_dir``).
         live: a :class:`cdprfollow.viz.live.LiveView` that serves the run on a local Foxglove
             WebSocket while it runs (its pacing is left out of the wall time).
+        allow_large: lift the run limits of :mod:`cdprfollow.study.budget`.
 
     Returns:
         The run's log and metrics; with ``out_dir``, ``run.mcap`` too when the Foxglove SDK
         is installed (:mod:`cdprfollow.viz.foxglove_log`).
+
+    Raises:
+        ScenarioError: the run exceeds the limits (before anything is written).
+        OutputError: ``out_dir`` is busy, holds a run (without ``force``) or is unusable.
+        RunInterrupted: SIGINT/SIGTERM; what was written so far is kept.
     """
-    if out_dir is not None:
-        out_dir = Path(out_dir)
-        prepare_out_dir(out_dir, force)
     exp = build_experiment(s)
-    w = exp.world
+    budget.check(s, allow_large=allow_large, n_cables=exp.world.plant.robot.n_cables)
+    if out_dir is None:
+        with interruptible():
+            return _run(exp, None, make_figures, live)
+    with rundir.locked(Path(out_dir)) as out, rundir.staging(out):
+        prepare_out_dir(out, force)
+        with interruptible():
+            return _run(exp, out, make_figures, live)
+
+
+def _run(exp: Experiment, out_dir: Path | None, make_figures: bool, live: Any) -> RunResult:
+    """The loop, then the outputs; on SIGINT/SIGTERM an "interrupted" metrics.json."""
+    s, w = exp.scenario, exp.world
     log = RunLog.for_world(w, (out_dir / "log.csv") if out_dir is not None else None,
                            desired_distance=s.task.desired_distance)
-    start = time.perf_counter()
-    counts = _CommandCounter(bind_live(live, exp) if live is not None else None)
-    # The loop works on tiny matrices: BLAS threads only add synchronisation overhead.
-    with threadpool_limits(limits=1, user_api="blas"), interruptible():
-        try:
-            simulate(w, exp.controller, s.simulation.duration, exp.rates, log, on_tick=counts)
-        except RunInterrupted as exc:
-            log.close()
-            if out_dir is not None:
-                _write_interrupted(out_dir, s, log, exp.controller, exc)
-            raise
-        finally:
-            log.close()
-    # the simulation's own time: the live view's pacing and the writing of log.csv are left
-    # out, as the figures, run.mcap and the report are
-    wall = (time.perf_counter() - start - (live.idle_s if live is not None else 0.0)
-            - log.write_time)
-    metrics = run_metrics(exp, log, s.simulation.duration, {
-        "wall_time_s": wall, "real_time_factor": s.simulation.duration / wall,
-        "log_write_time_s": log.write_time,
-        "real_time_factor_target": real_time_target(s),
-        **safety_metrics(exp.controller, counts)})
-    if out_dir is not None:
-        write_json_atomic(out_dir / "scenario.json", s.to_dict())
-        write_text_atomic(out_dir / "events.csv", events_csv(exp.controller.events))
-        from cdprfollow.viz.foxglove_log import run_mcap
-
-        mcap_line = run_mcap(experiment_scene(exp), log.as_columns(), out_dir,
-                             run_metadata(s))  # run.mcap, or why it is not there
-        if make_figures:
-            draw_figures(exp, log, metrics, out_dir)
-            write_report(out_dir, s.name, metrics, s.task.settling_time,
-                         notes=report_notes(s, metrics) + [mcap_line])
-        # last: a metrics.json marks a complete run (prepare_out_dir looks for it)
-        write_json_atomic(out_dir / "metrics.json", metrics)
+    phase = "loop"
+    try:
+        start = time.perf_counter()
+        counts = _CommandCounter(bind_live(live, exp) if live is not None else None)
+        # The loop works on tiny matrices: BLAS threads only add synchronisation overhead.
+        with threadpool_limits(limits=1, user_api="blas"):
+            try:
+                simulate(w, exp.controller, s.simulation.duration, exp.rates, log,
+                         on_tick=counts)
+            finally:
+                log.close()
+        # the simulation's own time: the live view's pacing and the writing of log.csv are
+        # left out, as the figures, run.mcap and the report are
+        wall = (time.perf_counter() - start - (live.idle_s if live is not None else 0.0)
+                - log.write_time)
+        phase = "metrics"
+        metrics = run_metrics(exp, log, s.simulation.duration, {
+            "wall_time_s": wall, "real_time_factor": s.simulation.duration / wall,
+            "log_write_time_s": log.write_time,
+            "real_time_factor_target": real_time_target(s),
+            **safety_metrics(exp.controller, counts)})
+        if out_dir is not None:
+            for phase in _write_outputs(exp, log, metrics, out_dir, make_figures):
+                pass
+    except RunInterrupted as exc:
+        if out_dir is not None:
+            with deferred():
+                _write_interrupted(out_dir, s, log, exp.controller, exc, phase)
+        raise
     return RunResult(exp, log, metrics, out_dir)
+
+
+def _write_outputs(exp: Experiment, log: RunLog, metrics: dict[str, Any], out_dir: Path,
+                   make_figures: bool) -> Iterator[str]:
+    """Write a finished run's files, yielding the name of each phase as it starts."""
+    s = exp.scenario
+    yield "events"
+    write_json_atomic(out_dir / "scenario.json", s.to_dict())
+    write_text_atomic(out_dir / "events.csv", events_csv(exp.controller.events))
+    yield "mcap"
+    from cdprfollow.viz.foxglove_log import run_mcap
+
+    mcap_line = run_mcap(experiment_scene(exp), log.as_columns(), out_dir,
+                         run_metadata(s))  # run.mcap, or why it is not there
+    if make_figures:
+        yield "figures"
+        draw_figures(exp, log, metrics, out_dir)
+        yield "report"
+        write_report(out_dir, s.name, metrics, s.task.settling_time,
+                     notes=report_notes(s, metrics) + [mcap_line])
+    yield "metrics.json"
+    # last: a metrics.json marks a complete run (prepare_out_dir looks for it)
+    write_json_atomic(out_dir / "metrics.json", metrics)
 
 
 def experiment_scene(exp: Experiment, path: np.ndarray | None = None) -> StaticScene:
@@ -281,11 +326,18 @@ def safety_metrics(controller: SurfaceFollowingController,
 
 
 def _write_interrupted(out_dir: Path, s: Scenario, log: RunLog,
-                       controller: SurfaceFollowingController, exc: RunInterrupted) -> None:
-    """What an interrupted run leaves: its events and a metrics.json that says so."""
+                       controller: SurfaceFollowingController, exc: RunInterrupted,
+                       phase: str = "loop") -> None:
+    """What an interrupted run leaves: its events and a metrics.json that says so.
+
+    ``phase`` is where the signal arrived: ``loop``, ``metrics``, ``events``, ``mcap``,
+    ``figures``, ``report`` or ``metrics.json``.
+    """
+    log.close()
     t = log["t"]
     metrics = {"scenario": s.name, "seed": s.simulation.seed, "interrupted": True,
-               "signal": exc.signal_name, "ticks": int(t.size),
+               "signal": exc.signal_name, "phase": phase, "passed": False,
+               "ticks": int(t.size),
                "simulated_time_s": float(t[-1]) if t.size else 0.0,
                "fault_events": len(controller.events)}
     write_text_atomic(out_dir / "events.csv", events_csv(controller.events))

@@ -22,9 +22,9 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from cdprfollow.errors import OutputError
+from cdprfollow.files import STAGING_NAME
 
 LOCK_NAME = ".cdpr-follow.lock"
-STAGING_NAME = ".staging"
 MARKER_NAME = "metrics.json"
 """The file a finished (or interrupted) run writes last: its presence means "holds a run"."""
 
@@ -78,13 +78,20 @@ def locked(out_dir: Path, flag: str = "--out") -> Iterator[Path]:
         os.close(fd)  # closing the descriptor releases the lock
 
 
-def staging(out_dir: Path) -> Path:
-    """The run's staging folder for temporaries, emptied of what a killed run left there."""
+@contextlib.contextmanager
+def staging(out_dir: Path) -> Iterator[Path]:
+    """The run's staging folder for temporaries during the block.
+
+    Emptied first of what a killed run left there, and removed after the block.
+    """
     folder = Path(out_dir) / STAGING_NAME
     if folder.exists():
         shutil.rmtree(folder, ignore_errors=True)
     folder.mkdir(parents=True, exist_ok=True)
-    return folder
+    try:
+        yield folder
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def holds_run(out_dir: Path) -> bool:
@@ -103,7 +110,7 @@ def clear_run(out_dir: Path) -> None:
     with contextlib.suppress(FileNotFoundError):
         (out_dir / MARKER_NAME).unlink()
     for entry in out_dir.iterdir():
-        if entry.name == LOCK_NAME or not entry.is_file():
+        if entry.name in (LOCK_NAME, STAGING_NAME) or not entry.is_file():
             continue
         with contextlib.suppress(FileNotFoundError):
             entry.unlink()

@@ -42,6 +42,7 @@ import numpy as np
 from cdprfollow.errors import CdprFollowError
 from cdprfollow.files import write_text_atomic
 from cdprfollow.study import rundir
+from cdprfollow.study.signals import interruptible
 
 CONNECT_TIMEOUT = "10s"
 """How long ``--scheduler`` waits for the Dask scheduler to answer."""
@@ -488,23 +489,27 @@ def run_sweep(scenario: str, grid: dict[str, list[str]], seeds: Sequence[int], o
         bar = _progress(len(points), len(points) - len(jobs), label)
         start = time.perf_counter()
         failed = 0
-        try:
-            if not jobs:
+        # SIGINT/SIGTERM raise RunInterrupted: the rows on disk are whole, the pool is
+        # stopped, and the same command resumes
+        with interruptible():
+            try:
                 rows: Iterator[tuple[Point, dict[str, Any]]] = iter(())
-            elif scheduler:
-                rows = _run_dask(jobs, scheduler)
-            else:
-                rows = _run_local(jobs, workers if workers is not None else (os.cpu_count() or 1))
-            for point, row in rows:
-                full = {"run_id": point.run_id, **dict(point.values), "seed": point.seed, **row}
-                writer.write(full)
-                failed += row.get("status") != "ok"
-                bar.update(1, failed=row.get("status") != "ok")
-                if on_row is not None:
-                    on_row(point, full)
-        finally:
-            writer.close()
-            bar.close()
+                if jobs and scheduler:
+                    rows = _run_dask(jobs, scheduler)
+                elif jobs:
+                    rows = _run_local(jobs, workers if workers is not None
+                                      else (os.cpu_count() or 1))
+                for point, row in rows:
+                    full = {"run_id": point.run_id, **dict(point.values), "seed": point.seed,
+                            **row}
+                    writer.write(full)
+                    failed += row.get("status") != "ok"
+                    bar.update(1, failed=row.get("status") != "ok")
+                    if on_row is not None:
+                        on_row(point, full)
+            finally:
+                writer.close()
+                bar.close()
     return SweepSummary(path, len(points), len(points) - len(jobs), len(jobs), failed,
                         time.perf_counter() - start)
 
