@@ -172,3 +172,77 @@ def test_bad_inputs_are_one_line_errors(tmp_path, run_dir) -> None:
     with pytest.raises(ScenarioError, match="7 numbers"):
         parse_pose("1,2,3", "--target-tag")
     np.testing.assert_allclose(parse_pose("1,2,3,1,0,0,0", "--target-tag")[:3, 3], [1, 2, 3])
+
+
+def _our_log_text(run_dir) -> str:
+    return (run_dir / "log.csv").read_text(encoding="utf-8")
+
+
+@pytest.mark.parametrize("content,match", [
+    (b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR\xff\xfe", "not a CSV text file"),
+    (b"t,s_1\n0.0,\x00\n", "expected a number"),
+    (b"t,s_1\n0.0," + b"1" * (200 * 1024) + b"\n", "not a readable CSV"),
+])
+def test_binary_or_oversized_csvs_are_one_line_errors(tmp_path, capsys, content,
+                                                      match) -> None:
+    path = tmp_path / "bad.csv"
+    path.write_bytes(content)
+    with pytest.raises(ScenarioError, match=match):
+        run_replay(path)
+    assert main(["replay", str(path), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and match in err[0]
+
+
+def test_a_truncated_last_row_is_left_out_with_a_note(run_dir, tmp_path, same) -> None:
+    text = _our_log_text(run_dir)
+    cut = text[:text.rstrip("\n").rfind("\n") + 1] + text.rstrip("\n").rsplit("\n", 1)[1][:30]
+    (tmp_path / "log.csv").write_text(cut, encoding="utf-8")
+    (tmp_path / "scenario.json").write_text((run_dir / "scenario.json").read_text())
+    res = run_replay(tmp_path / "log.csv")
+    assert res.commands.shape[0] == same.commands.shape[0] - 1
+    assert any("cut short" in n for n in res.log.notes)
+
+
+def test_duplicate_columns_and_ragged_rows_are_refused(tmp_path) -> None:
+    path = tmp_path / "dup.csv"
+    path.write_text("t,s_1,s_1\n0.0,0.2,0.2\n", encoding="utf-8")
+    with pytest.raises(ScenarioError, match="appears twice"):
+        run_replay(path)
+    path.write_text("t,s_1,s_2\n0.0,0.2\n0.1,0.2,0.2\n", encoding="utf-8")
+    with pytest.raises(ScenarioError, match="row 2 has 2 cells"):
+        run_replay(path)
+
+
+def test_a_log_of_more_sensors_than_the_scenario_is_refused(run_dir, tmp_path) -> None:
+    text = _our_log_text(run_dir).splitlines()
+    header = text[0].split(",")
+    i = header.index("s_3")
+    rows = [",".join(r.split(",")[:i + 1] + [r.split(",")[i]] + r.split(",")[i + 1:])
+            for r in text[1:]]
+    header.insert(i + 1, "s_4")
+    (tmp_path / "log.csv").write_text("\n".join([",".join(header), *rows]) + "\n",
+                                      encoding="utf-8")
+    with pytest.raises(ScenarioError, match="4 distance column"):
+        run_replay(tmp_path / "log.csv", scenario="acrobot")
+
+
+@pytest.mark.parametrize("content", ["null", "[1, 2]", "3"])
+def test_a_scenario_json_that_is_not_a_scenario(run_dir, tmp_path, content) -> None:
+    (tmp_path / "log.csv").write_text(_our_log_text(run_dir), encoding="utf-8")
+    (tmp_path / "scenario.json").write_text(content, encoding="utf-8")
+    with pytest.raises(ScenarioError, match="expected a scenario"):
+        run_replay(tmp_path / "log.csv")
+
+
+def test_replay_out_into_an_unwritable_place_and_a_huge_period(run_dir, tmp_path,
+                                                               capsys) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("x", encoding="utf-8")
+    assert main(["replay", str(run_dir), "--out", str(blocker / "sub")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--out" in err[0]
+    assert main(["replay", str(run_dir), "--out", str(tmp_path / "r"), "--period",
+                 "1e-9"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--allow-large" in err[0]

@@ -117,6 +117,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     out = Path(args.out)
     res = run_replay(args.log, out, scenario=args.scenario, overrides=args.set or (),
                      hold=args.hold, period=args.period, tag_poses=tags, force=args.force,
+                     allow_large=args.allow_large,
                      make_figures=not args.no_figures)
     sm = res.summary
     print(f"replayed {sm['ticks']} ticks ({sm['duration_s']:.1f} s) of {sm['log']} through "
@@ -306,6 +307,8 @@ def build_parser() -> argparse.ArgumentParser:
                          "(repeatable)")
     rp.add_argument("--hold", action="store_true",
                     help="hold missing (empty or NaN) measurements from earlier rows")
+    rp.add_argument("--allow-large", action="store_true",
+                    help="lift the tick limit for a --period that needs more ticks")
     rp.add_argument("--period", type=float, default=None, metavar="DT",
                     help="resample the rows to controller ticks every DT seconds (implies "
                          "--hold)")

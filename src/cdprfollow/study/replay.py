@@ -18,6 +18,7 @@ measurements, not where the robot would have gone.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 from dataclasses import dataclass, field
@@ -27,8 +28,9 @@ from typing import Any, Sequence
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from cdprfollow.errors import ScenarioError
+from cdprfollow.errors import OutputError, ScenarioError
 from cdprfollow.sim.record import MEASURED_TAGS, PHASES, group_columns
+from cdprfollow.study import budget, rundir
 
 ALIASES = {"time": "t", "d": "s", "mp": "meas_mp", "start": "meas_start",
            "target": "meas_target", "winch": "meas_winch"}
@@ -79,30 +81,79 @@ def _canonical(name: str) -> str:
     return name
 
 
-def _read_columns(path: Path) -> dict[str, np.ndarray]:
-    """A CSV with a header row as float columns (empty cells and ``nan`` are NaN)."""
+MAX_FIELD_BYTES = 128 * 1024
+"""Longest cell of a replay CSV (the csv module's limit): a longer one is not a number."""
+
+
+def _read_rows(path: Path) -> tuple[list[list[str]], list[str]]:
+    """The CSV's non-comment rows, and notes; a last row cut short by a killed writer (no
+    final newline, fewer cells than the header) is dropped with a note."""
     try:
-        with open(path, newline="", encoding="utf-8") as f:
-            rows = list(csv.reader(f))
+        raw = path.read_bytes()
     except FileNotFoundError:
         raise ScenarioError(f"replay: {path}: no such file") from None
+    except IsADirectoryError:
+        raise ScenarioError(f"replay: {path}: is a directory without a log.csv") from None
     except OSError as exc:
         raise ScenarioError(f"replay: {path}: cannot read ({exc.strerror})") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"replay: {path}: not a CSV text file (not UTF-8 at byte "
+                            f"{exc.start})") from None
+    try:
+        rows = list(csv.reader(io.StringIO(text, newline="")))
+    except csv.Error as exc:
+        raise ScenarioError(f"replay: {path}: not a readable CSV ({exc})") from None
     rows = [r for r in rows if r and not r[0].lstrip().startswith("#")]
+    notes = []
+    if len(rows) > 2 and not text.endswith("\n") and len(rows[-1]) < len(rows[0]):
+        rows.pop()
+        notes.append("the last row was cut short (the log was still being written) and is "
+                     "left out")
+    return rows, notes
+
+
+def _read_columns(path: Path) -> tuple[dict[str, np.ndarray], list[str]]:
+    """A CSV with a header row as float columns (empty cells and ``nan`` are NaN), and notes.
+
+    Raises:
+        ScenarioError: not UTF-8 text, a cell over :data:`MAX_FIELD_BYTES`, a NUL byte, no
+            data row, a repeated column, a row with another number of cells than the header,
+            a cell that is not a number.
+    """
+    rows, notes = _read_rows(path)
     if len(rows) < 2:
         raise ScenarioError(f"replay: {path}: expected a header row and at least one data row")
     header = [_canonical(h) for h in rows[0]]
+    seen: set[str] = set()
+    for name, shown in zip(header, rows[0]):
+        if name in seen:
+            raise ScenarioError(f"replay: {path}: column {shown.strip()!r} appears twice")
+        seen.add(name)
     data = np.full((len(rows) - 1, len(header)), np.nan)
     for i, row in enumerate(rows[1:]):
-        for j, cell in enumerate(row[:len(header)]):
+        if len(row) != len(header):
+            raise ScenarioError(f"replay: {path}: row {i + 2} has {len(row)} cells for "
+                                f"{len(header)} columns")
+        for j, cell in enumerate(row):
             cell = cell.strip()
             if cell:
                 try:
                     data[i, j] = float(cell)
                 except ValueError:
+                    shown = cell if len(cell) <= 40 else cell[:40] + "…"
                     raise ScenarioError(f"replay: {path}: row {i + 2}, column {rows[0][j]!r}: "
-                                        f"expected a number, got {cell!r}") from None
-    return {name: data[:, j] for j, name in enumerate(header)}
+                                        f"expected a number, got {shown!r}") from None
+    return {name: data[:, j] for j, name in enumerate(header)}, notes
+
+
+def _count(cols: dict[str, np.ndarray], prefix: str) -> int:
+    """How many ``prefix_1, prefix_2, …`` columns the log has."""
+    i = 0
+    while f"{prefix}_{i + 1}" in cols:
+        i += 1
+    return i
 
 
 def _group(cols: dict[str, np.ndarray], prefix: str, count: int | None = None
@@ -158,7 +209,16 @@ def read_log(path: str | Path, n_sensors: int, n_cables: int) -> RecordedLog:
     path = Path(path)
     if path.is_dir():
         path = path / "log.csv"
-    cols = _read_columns(path)
+    cols, notes = _read_columns(path)
+    for prefix, what, expected in (("s", "distance", n_sensors), ("u", "command", n_cables),
+                                   ("meas_tension", "tension", n_cables),
+                                   ("meas_winch", "winch length", n_cables)):
+        found = _count(cols, prefix)
+        if found and found != expected:
+            raise ScenarioError(
+                f"replay: {path}: {found} {what} column(s) ({prefix}_1 … {prefix}_{found}) "
+                f"but the scenario has {expected}; pass the scenario of this robot "
+                f"(--scenario, sensors.positions)")
     missing = []
     if "t" not in cols:
         missing.append("t")
@@ -190,7 +250,7 @@ def read_log(path: str | Path, n_sensors: int, n_cables: int) -> RecordedLog:
                                 f"(one per cable), got {g.shape[1]} column(s)")
         return g
 
-    return RecordedLog(path=path, t=t, distances=distances, tags=tags,
+    return RecordedLog(path=path, t=t, distances=distances, tags=tags, notes=notes,
                        tensions=cables("meas_tension"), winch=cables("meas_winch"),
                        commands=cables("u"), e1=_group(cols, "e1", n_sensors),
                        e2=_group(cols, "e2", 6), distance_stamps=_group(cols, "stamp_s", n_sensors),
@@ -285,6 +345,9 @@ def replay_scenario(log_path: str | Path, scenario: str | Path | None = None,
             data = json.loads(beside.read_text(encoding="utf-8"))
         except (OSError, ValueError) as exc:
             raise ScenarioError(f"replay: {beside}: cannot read ({exc})") from None
+        if not isinstance(data, dict):
+            raise ScenarioError(f"replay: {beside}: expected a scenario (a JSON object), got "
+                                f"{type(data).__name__}; pass --scenario")
         for ov in overrides:
             data = apply_override(data, ov)
         return scenario_from_dict(data)
@@ -314,7 +377,7 @@ def run_replay(log_path: str | Path, out_dir: str | Path | None = None, *,
                scenario: str | Path | None = None, overrides: Sequence[str] = (),
                hold: bool = False, period: float | None = None,
                tag_poses: dict[str, np.ndarray] | None = None, force: bool = False,
-               make_figures: bool = True) -> ReplayResult:
+               make_figures: bool = True, allow_large: bool = False) -> ReplayResult:
     """Replay a log through the scenario's controller.
 
     Args:
@@ -330,9 +393,14 @@ def run_replay(log_path: str | Path, out_dir: str | Path | None = None, *,
             scenario's target tag on its surface.
         force: overwrite an output directory that already holds a replay.
         make_figures: draw the figures and the report (needs ``out_dir``).
+        allow_large: lift the tick limit of :mod:`cdprfollow.study.budget` for ``period``.
 
     Returns:
         The replayed commands and errors, and the summary.
+
+    Raises:
+        ScenarioError: a bad log, scenario or period.
+        OutputError: ``out_dir`` busy, holding a replay (without ``force``) or unusable.
     """
     from cdprfollow.control.controller import Measurements
 
@@ -342,15 +410,12 @@ def run_replay(log_path: str | Path, out_dir: str | Path | None = None, *,
     m = controller.robot.exit_points.shape[0]
     rec = read_log(log_path, n, m)
     if out_dir is not None:
-        out_dir = Path(out_dir)
-        if (out_dir / "replay.json").exists() and not force:
-            raise ScenarioError(f"--out {out_dir}: already holds a replay; choose another "
-                                f"directory or pass --force to overwrite it")
-        try:
-            out_dir.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise ScenarioError(f"--out {out_dir}: cannot create ({exc.strerror})") from None
+        with rundir.locked(Path(out_dir)) as out:
+            if (out / "replay.json").exists() and not force:
+                raise OutputError(f"--out {out}: already holds a replay; choose another "
+                                  f"directory or pass --force to overwrite it")
     if period is not None:
+        budget.check_replay(float(rec.t[-1] - rec.t[0]), period, allow_large=allow_large)
         rec = resample(rec, period)
     elif hold:
         rec = RecordedLog(path=rec.path, t=rec.t, distances=hold_last(rec.distances),
@@ -418,7 +483,8 @@ def run_replay(log_path: str | Path, out_dir: str | Path | None = None, *,
     result = ReplayResult(rec.t, phases, commands, e1, e2, wps, sat, rec, summary, out_dir,
                           events)
     if out_dir is not None:
-        write_outputs(result, make_figures=make_figures)
+        with rundir.locked(Path(out_dir)), rundir.staging(Path(out_dir)):
+            write_outputs(result, make_figures=make_figures)
     return result
 
 
