@@ -30,7 +30,7 @@ expressed in F_p, ordered (x, y, z, θx, θy, θz):
   constants (not the truth of a run): σ_v = 70 mm for the position (the paper's eq. 11) and,
   for each tilt, ``σ_rot² = 2 normal_std² + mount_rotation_std² + 2 noise_rotation_std²``
   from :class:`~cdprfollow.sim.sensors.camera.CameraSpec`'s defaults (two tags' normal errors at
-  normal incidence, the platform tag's mounting, one frame's noise per tag): 9.26°.
+  normal incidence, the platform tag's mounting, one frame's noise per tag): 3.03°.
 
 The fused feature error e_f takes, for the shared (z, θx, θy), eq. (10):
 ``e_f,k = w_d,k δ_d,k + w_v,k δ_v,k`` with ``w_d,k = σ_v,k⁻² / (σ_d,k⁻² + σ_v,k⁻²)`` and
@@ -51,7 +51,6 @@ that weight, whereas the GPM projects it out.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -61,7 +60,6 @@ from cdprfollow.control import laws as control
 
 from cdprfollow.model import spatial
 from cdprfollow.errors import ModelError
-from cdprfollow.sim.sensors.camera import CameraSpec
 from cdprfollow.control.tasks import Beam, distance_interaction_matrix, estimate_plane
 
 Array = NDArray[np.float64]
@@ -76,19 +74,13 @@ SIGMA_CAMERA_POSITION = 0.070
 """σ_v (m): the camera's position accuracy (paper eq. 11)."""
 
 
-def _camera_default(name: str) -> float:
-    for f in dataclasses.fields(CameraSpec):
-        if f.name == name:
-            return float(f.default)
-    raise KeyError(name)  # pragma: no cover
-
-
-SIGMA_CAMERA_ROTATION = math.sqrt(2.0 * _camera_default("normal_std") ** 2
-                                  + _camera_default("mount_rotation_std") ** 2
-                                  + 2.0 * _camera_default("noise_rotation_std") ** 2)
-"""σ_rot (rad) of each camera tilt (θx, θy of ᵖ*R_p), from the CameraSpec defaults: the normal
-errors of the platform and target tags at normal incidence (6.5° each), the platform tag's
-mounting (1°), one frame's noise per tag (0.3°): ≈ 0.1616 rad = 9.26°."""
+SIGMA_CAMERA_ROTATION = math.sqrt(2.0 * math.radians(2.0) ** 2 + math.radians(1.0) ** 2
+                                  + 2.0 * math.radians(0.3) ** 2)
+"""σ_rot (rad) of each camera tilt (θx, θy of ᵖ*R_p), the documented camera model's defaults
+(:class:`~cdprfollow.sim.sensors.camera.CameraSpec`): the normal errors of the platform and
+target tags at normal incidence (2° each), the platform tag's mounting (1°), one frame's noise
+per tag (0.3°): ≈ 0.0529 rad = 3.03°. The default of ``ControllerConfig.ivw_camera_rotation_std``;
+a study passes its own (:func:`cdprfollow.study.experiment.controller_config`)."""
 
 
 def shared_distance_matrix(sensor_positions: ArrayLike,

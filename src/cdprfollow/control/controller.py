@@ -37,26 +37,26 @@ from dataclasses import dataclass, field
 from typing import Callable, Literal, Mapping
 
 import numpy as np
-from scipy.linalg.lapack import dgelss as _dgelss
-from scipy.linalg.lapack import dgesvd as _dgesvd
 
 from cdprfollow.control import baselines
-
 from cdprfollow.control import laws as control
-
-from cdprfollow.model import spatial
-from cdprfollow.model.cdpr import Cdpr
-from cdprfollow.errors import (CdprFollowError, ConvergenceError, ModelError,
-                               require_finite_fields)
+from cdprfollow.control.estimate import Estimate, build_estimate
+from cdprfollow.control.fusion import LAW_NAMES, LawContext, get_law
+from cdprfollow.control.limits import limit_step, saturate
 from cdprfollow.control.monitoring import DistanceMonitor, FaultEvent, HeldInput, MonitorConfig
 from cdprfollow.control.preflight import PreflightResult, check_line
-from cdprfollow.control.tasks import DistanceTask, PoseTask
+from cdprfollow.control.tasks import CentroidDistanceTask, DistanceTask, PoseTask, TaskValue
+from cdprfollow.control.tension import TensionTask
 from cdprfollow.control.trajectory import StraightLineTrajectory, Waypoint, target_pose_from_tag
+from cdprfollow.errors import CdprFollowError, ModelError, require_finite_fields
+from cdprfollow.model import spatial
+from cdprfollow.model.cdpr import Cdpr
 
 Phase = Literal["waiting", "hold", "path", "arrived", "degraded", "fault"]
 
-LAWS = ("gpm", "gpm-classic", "pbvs", "ivw", "gpm-full")
-"""The fusion laws :class:`ControllerConfig` accepts (``ControllerConfig.law``)."""
+LAWS = LAW_NAMES
+"""The names of the fusion laws :class:`ControllerConfig` accepts (``ControllerConfig.law``):
+those of the registry :data:`cdprfollow.control.fusion.LAWS`."""
 
 
 @dataclass(frozen=True)
@@ -71,7 +71,8 @@ class ControllerConfig:
             ``"pbvs"`` (the camera alone), ``"ivw"`` (feature-level inverse-variance
             weighting, eq. 10–11) or ``"gpm-full"`` (eq. 24 with the full distance
             interaction matrix of the running beam model, whatever ``interaction`` says);
-            the baselines are in :mod:`cdprfollow.control.baselines`.
+            the registry is :data:`cdprfollow.control.fusion.LAWS`, the baselines are in
+            :mod:`cdprfollow.control.baselines`.
         interaction: ``"constant"`` (eq. 4) or ``"full"`` (normals estimated online).
         beam: sensor beam model the full interaction matrix differentiates: ``"ray"``
             (laser) or ``"normal"`` (ultrasonic cone, nearest echo).
@@ -105,12 +106,15 @@ class ControllerConfig:
             the platform has settled at s* (the start is consistent with the measurements).
         start_timeout: how long (s) after ``path_start_time`` an inconsistent start is
             waited for before the path is refused.
+        ivw_distance_std: σ_d (m) of one distance reading, for the ``ivw`` weights (eq. 10).
+        ivw_camera_position_std: σ_v (m) of the camera's position, for the ``ivw`` weights.
+        ivw_camera_rotation_std: σ_rot (rad) of each camera tilt, for the ``ivw`` weights.
     """
 
     desired_distance: float = 0.2
     lambda1: float = float(np.log(50.0) / 3.4)
     gain_ratio: float = 1.0
-    law: Literal["gpm", "gpm-classic", "pbvs", "ivw", "gpm-full"] = "gpm"
+    law: str = "gpm"
     interaction: Literal["constant", "full"] = "constant"
     beam: Literal["ray", "normal"] = "normal"
     feedforward: bool = True
@@ -135,18 +139,20 @@ class ControllerConfig:
     slack_tension: float = 0.5
     start_tolerance: float = 0.02
     start_timeout: float = 10.0
+    ivw_distance_std: float = baselines.SIGMA_DISTANCE
+    ivw_camera_position_std: float = baselines.SIGMA_CAMERA_POSITION
+    ivw_camera_rotation_std: float = baselines.SIGMA_CAMERA_ROTATION
 
     def __post_init__(self) -> None:
         require_finite_fields(self, (
             "desired_distance", "lambda1", "gain_ratio", "rtol", "max_cable_velocity",
             "max_cable_acceleration", "period", "v_max", "a_max", "waypoint_period",
-            "tension_gain", "preflight_spacing", "start_tolerance", "start_timeout"),
+            "tension_gain", "preflight_spacing", "start_tolerance", "start_timeout",
+            "ivw_distance_std", "ivw_camera_position_std", "ivw_camera_rotation_std"),
             positive=True)
         require_finite_fields(self, ("preflight_position_margin", "tension_margin",
                                      "slack_tension"), positive=False)
-        if self.law not in LAWS:
-            raise ModelError(f"ControllerConfig.law: expected one of "
-                             f"{', '.join(repr(x) for x in LAWS)}, got {self.law!r}")
+        get_law(self.law)
 
 
 @dataclass(frozen=True)
@@ -227,17 +233,30 @@ class SurfaceFollowingController:
     def __init__(self, robot: Cdpr, sensor_positions: np.ndarray, mp_tag_mounting: np.ndarray,
                  config: ControllerConfig | None = None) -> None:
         self.robot = robot
-        self.config = config if config is not None else ControllerConfig()
+        self.config = cfg = config if config is not None else ControllerConfig()
         self.sensor_positions = np.array(sensor_positions, dtype=float)
-        self.distance_task = DistanceTask(self.sensor_positions, self.config.desired_distance,
-                                          model=self.config.interaction, beam=self.config.beam)
-        self.pose_task = PoseTask()
-        self._l1_constant = DistanceTask(self.sensor_positions, self.config.desired_distance,
-                                         model="constant").interaction_matrix()
-        # ivw: constant weights from the nominal layout and the documented sensor variances
-        self._ivw_weights = baselines.ivw_weights(
-            baselines.distance_feature_variances(self.sensor_positions),
-            baselines.camera_feature_variances())
+        self.law = get_law(cfg.law)
+        """The fusion law of ``config.law`` (:data:`cdprfollow.control.fusion.LAWS`)."""
+        self._degraded_law = get_law("gpm")  # with a sensor lost: the centroid under eq. (24)
+        lambda2 = cfg.lambda1 * cfg.gain_ratio
+        self.distance_task = DistanceTask(self.sensor_positions, cfg.desired_distance,
+                                          model=self.law.interaction or cfg.interaction,
+                                          beam=cfg.beam)
+        """T1, eq. (12), (16); its model is ``"full"`` for a law that forces it."""
+        self.centroid_task = CentroidDistanceTask(self.distance_task)
+        """T1 with a sensor lost (phase ``"degraded"``)."""
+        self.pose_task = PoseTask(feedforward_gain=lambda2 if cfg.feedforward else None)
+        """T2, eq. (17), (19), with the waypoint-velocity feed-forward."""
+        self.tension_task = TensionTask(robot, cfg.rtol, cfg.tension_update_period,
+                                        cfg.tension_target_period) if cfg.tension_task else None
+        """T3, the internal tensions (3rd priority), or None."""
+        # ivw: constant weights from the nominal layout and the configured sensor variances
+        weights = baselines.ivw_weights(
+            baselines.distance_feature_variances(self.sensor_positions, cfg.ivw_distance_std),
+            baselines.camera_feature_variances(cfg.ivw_camera_position_std,
+                                               cfg.ivw_camera_rotation_std))
+        self._law_context = LawContext(cfg.lambda1, cfg.gain_ratio, lambda2, cfg.rtol,
+                                       self.sensor_positions, weights)
         self._tag_mounting_inv = spatial.se3_inv(np.asarray(mp_tag_mounting, dtype=float))
         self.reset()
 
@@ -247,11 +266,8 @@ class SurfaceFollowingController:
         self._previous = np.zeros(m)
         self.monitor = DistanceMonitor(self.sensor_positions, self.config.monitor)
         self._tags: dict[str, HeldInput] = {}
-        self._tension_target: np.ndarray | None = None
-        self._tension_target_time = -np.inf
-        self._tension_model: tuple[np.ndarray, np.ndarray] | None = None
-        self._tension_model_time = -np.inf
-        self._fk_pose: np.ndarray | None = None
+        if self.tension_task is not None:
+            self.tension_task.reset()
         self._hold_pose: np.ndarray | None = None
         self._goal_pose: np.ndarray | None = None
         self._degraded_pose: np.ndarray | None = None
@@ -349,7 +365,8 @@ class SurfaceFollowingController:
         seen, the start tag's before. The path starts at ``path_start_time`` or at the first
         sight of the target after it, from the platform's measured position, once the start
         is consistent with the measurements (every distance error within ``start_tolerance``:
-        the platform has settled at s*; not checked for ``pbvs``, which ignores the distances)
+        the platform has settled at s*; not checked for a law that ignores the distances,
+        ``pbvs``)
         and the pre-flight check accepts the line. A path interrupted by a fault is planned
         again from where the platform is.
         """
@@ -373,19 +390,9 @@ class SurfaceFollowingController:
                 or t < cfg.path_start_time):
             return
         position = platform_pose[:3, 3]
-        if not self._interrupted and cfg.law != "pbvs":  # pbvs does not regulate the distance
-            worst = float(np.nanmax(np.abs(e1)))
-            consistent = worst <= cfg.start_tolerance
-            self._condition(t, "start", not consistent, "path", "start_delayed",
-                            lambda: f"path: start delayed, the platform is not settled at s* "
-                                    f"(distance error {1e3 * worst:.1f} mm; tolerance "
-                                    f"{1e3 * cfg.start_tolerance:.0f} mm)")
-            if not consistent:
-                if t - cfg.path_start_time > cfg.start_timeout:
-                    self._refuse(t, f"path: the start is not consistent with the measurements "
-                                    f"after {cfg.start_timeout:g} s (distance error "
-                                    f"{1e3 * worst:.1f} mm)")
-                return
+        # a law that does not regulate the distance (pbvs) does not wait for s*
+        if not self._interrupted and self.law.uses_distances and not self._settled(t, e1):
+            return
         if cfg.preflight:
             self.preflight_result = check_line(
                 self.robot, position, self._goal_pose[:3, 3], self._goal_pose[:3, :3],
@@ -401,6 +408,22 @@ class SurfaceFollowingController:
         self.trajectory = StraightLineTrajectory(
             position, self._goal_pose[:3, 3], self._goal_pose[:3, :3],
             cfg.v_max, cfg.a_max, start_time=t, waypoint_period=cfg.waypoint_period)
+
+    def _settled(self, t: float, e1: np.ndarray) -> bool:
+        """Whether the start is consistent (every distance error within ``start_tolerance``);
+        the path is refused once ``start_timeout`` has passed without."""
+        cfg = self.config
+        worst = float(np.nanmax(np.abs(e1)))
+        consistent = worst <= cfg.start_tolerance
+        self._condition(t, "start", not consistent, "path", "start_delayed",
+                        lambda: f"path: start delayed, the platform is not settled at s* "
+                                f"(distance error {1e3 * worst:.1f} mm; tolerance "
+                                f"{1e3 * cfg.start_tolerance:.0f} mm)")
+        if not consistent and t - cfg.path_start_time > cfg.start_timeout:
+            self._refuse(t, f"path: the start is not consistent with the measurements "
+                            f"after {cfg.start_timeout:g} s (distance error "
+                            f"{1e3 * worst:.1f} mm)")
+        return consistent
 
     def _refuse(self, t: float, message: str) -> None:
         self._refused = message
@@ -463,8 +486,8 @@ class SurfaceFollowingController:
 
     def _update(self, t: float, distances: np.ndarray, usable: np.ndarray,
                 measurements: Measurements) -> ControlOutput:
-        cfg = self.config
-        n, m = self.sensor_positions.shape[0], self.robot.exit_points.shape[0]
+        """Phase (inputs checked, path planned or paused), then the command of the tick."""
+        m, n = self.robot.exit_points.shape[0], self.sensor_positions.shape[0]
         nan_e1, nan_e2 = np.full(n, np.nan), np.full(6, np.nan)
         mp = self._tags.get("mp")
         started = self._hold_pose is not None
@@ -472,204 +495,108 @@ class SurfaceFollowingController:
             return self._finish(np.zeros(m), "waiting", nan_e1, nan_e2, None, None,
                                 usable=usable)
         camera_age = mp.age(t)
-        stale = camera_age > cfg.monitor.max_camera_age
-        self._condition(t, "camera", stale, "camera mp", "stale",
-                        lambda: f"camera: platform tag not seen for {camera_age:.2f} s (more "
-                                f"than {cfg.monitor.max_camera_age:g} s); path stopped, command "
-                                f"braked",
-                        "fresh", "camera: platform tag seen again")
         pose = self.platform_pose_from_tag(mp.value)
         self._last_pose = pose
-        if stale:
+
+        def stop(phase: Phase, e1: np.ndarray) -> ControlOutput:
+            return self._finish(np.zeros(m), phase, e1, nan_e2, None, pose, usable=usable,
+                                camera_age=camera_age)
+
+        if not self._camera_fresh(t, camera_age) or not self._enough_sensors(t, started, usable):
             self._interrupt(t)
-            return self._finish(np.zeros(m), "fault", nan_e1, nan_e2, None, pose,
-                                usable=usable, camera_age=camera_age)
+            return stop("fault", nan_e1)
+        e1_all = np.where(usable, self.distance_task.error(distances), np.nan)
+        degraded = self._degraded(t, started, usable, measurements.tensions)
+        if self._refused is None:
+            if degraded:
+                self._interrupt(t)  # hold where the platform is; planned again once restored
+            else:
+                self._plan(t, pose, self._held_tags(), e1_all)
+        if self._refused is not None:
+            return stop("fault", e1_all)
+        if self._hold_pose is None:
+            return stop("waiting", e1_all)
+        waypoint, phase = self._waypoint(t)
+        est = build_estimate(self.robot, self.config.rtol, t, pose, distances, usable, waypoint,
+                             "degraded" if degraded else phase, measurements.tensions,
+                             measurements.cable_lengths)
+        self._condition(t, "singular", est.rank < 6, "law", "singular",
+                        lambda: f"law: the forward Jacobian has rank {est.rank} < 6 "
+                                f"(σ_min/σ_max = "
+                                f"{est.singular_values[-1] / est.singular_values[0]:.1e}); "
+                                f"truncated", "restored",
+                        "law: the forward Jacobian has full rank again")
+        u, e2, e3 = self._command(est)
+        return self._finish(u, est.phase, e1_all, e2, waypoint, pose, e3, usable=usable,
+                            camera_age=camera_age)
+
+    def _camera_fresh(self, t: float, camera_age: float) -> bool:
+        """Whether the platform-tag estimate is fresh enough (an event when that changes)."""
+        max_age = self.config.monitor.max_camera_age
+        stale = camera_age > max_age
+        self._condition(t, "camera", stale, "camera mp", "stale",
+                        lambda: f"camera: platform tag not seen for {camera_age:.2f} s (more "
+                                f"than {max_age:g} s); path stopped, command braked",
+                        "fresh", "camera: platform tag seen again")
+        return not stale
+
+    def _enough_sensors(self, t: float, started: bool, usable: np.ndarray) -> bool:
+        """Whether at least two distance sensors are usable once started."""
         n_usable = int(usable.sum())
         too_few = started and n_usable < 2
         self._condition(t, "sensors", too_few, "law", "stopped",
                         lambda: f"law: {n_usable} distance sensor(s) usable, at least 2 "
                                 f"needed; command braked to zero", "resumed",
                         "law: distance sensors back")
-        if too_few:
-            self._interrupt(t)
-            return self._finish(np.zeros(m), "fault", nan_e1, nan_e2, None, pose,
-                                usable=usable, camera_age=camera_age)
-        e1_all = self.distance_task.error(distances)
-        e1_all = np.where(usable, e1_all, np.nan)
-        tensions = measurements.tensions
+        return not too_few
+
+    def _degraded(self, t: float, started: bool, usable: np.ndarray,
+                  tensions: np.ndarray | None) -> bool:
+        """Whether the path pauses: a sensor lost, a slack or an over-tensioned cable."""
+        cfg = self.config
+        m, n = self.robot.exit_points.shape[0], usable.shape[0]
+        n_usable = int(usable.sum())
         slack = over = False
-        if tensions is not None:
-            tv = np.asarray(tensions, dtype=float)
-            if tv.shape == (m,) and np.isfinite(tv).all():
-                slack, over = bool((tv < cfg.slack_tension).any()), \
-                    bool((tv > self.robot.tension_max).any())
-                self._condition(t, "slack", slack, "tension", "slack",
-                                lambda: f"tension: cable(s) {_cables(tv < cfg.slack_tension)} "
-                                        f"below {cfg.slack_tension:g} N (slack); path paused",
-                                "tension_ok", "tension: no cable slack")
-                self._condition(t, "over", over, "tension", "over_tension",
-                                lambda: f"tension: cable(s) "
-                                        f"{_cables(tv > self.robot.tension_max)} above "
-                                        f"{self.robot.tension_max:g} N; path paused",
-                                "tension_ok", "tension: tensions below the limit")
+        tv = None if tensions is None else np.asarray(tensions, dtype=float)
+        if tv is not None and tv.shape == (m,) and np.isfinite(tv).all():
+            t_max = self.robot.tension_max
+            slack, over = bool((tv < cfg.slack_tension).any()), bool((tv > t_max).any())
+            self._condition(t, "slack", slack, "tension", "slack",
+                            lambda: f"tension: cable(s) {_cables(tv < cfg.slack_tension)} "
+                                    f"below {cfg.slack_tension:g} N (slack); path paused",
+                            "tension_ok", "tension: no cable slack")
+            self._condition(t, "over", over, "tension", "over_tension",
+                            lambda: f"tension: cable(s) {_cables(tv > t_max)} above "
+                                    f"{t_max:g} N; path paused",
+                            "tension_ok", "tension: tensions below the limit")
         degraded = started and (n_usable < n or slack or over)
         self._condition(t, "degraded", degraded and n_usable < n, "law", "degraded",
                         lambda: f"law: {n_usable} of {n} distance sensors usable; path paused, "
                                 f"distance kept on them, orientation held", "restored",
                         "law: every distance sensor in use")
-        if self._refused is not None:
-            return self._finish(np.zeros(m), "fault", e1_all, nan_e2, None, pose,
-                                usable=usable, camera_age=camera_age)
-        if degraded:
-            self._interrupt(t)  # hold where the platform is; planned again once restored
-        else:
-            self._plan(t, pose, self._held_tags(), e1_all)
-        if self._hold_pose is None:
-            return self._finish(np.zeros(m), "waiting", e1_all, nan_e2, None, pose,
-                                usable=usable, camera_age=camera_age)
-        if self._refused is not None:
-            return self._finish(np.zeros(m), "fault", e1_all, nan_e2, None, pose,
-                                usable=usable, camera_age=camera_age)
-        waypoint, phase = self._waypoint(t)
-        if degraded:
-            phase = "degraded"
-        desired = spatial.make_pose(waypoint.rotation, waypoint.position)
+        return degraded
 
-        _, u_p = self.robot.cable_directions(pose[:3, :3], pose[:3, 3])  # pose built here
-        a = self._forward_jacobian(u_p)
-        # One SVD of Â gives both its truncated pseudo-inverse and ker(Âᵀ).
-        uu, sv, vt, info = _dgesvd(a, full_matrices=1)
-        if info != 0:
-            raise ConvergenceError(f"the SVD of the forward Jacobian did not converge "
-                                   f"(LAPACK info={info})")
-        rank = int(np.sum(sv > cfg.rtol * sv[0]))
-        self._condition(t, "singular", rank < a.shape[1], "law", "singular",
-                        lambda: f"law: the forward Jacobian has rank {rank} < {a.shape[1]} "
-                                f"(σ_min/σ_max = {sv[-1] / sv[0]:.1e}); truncated", "restored",
-                        "law: the forward Jacobian has full rank again")
-        a_pinv = (vt[:rank].T / sv[:rank]) @ uu[:, :rank].T
-        law = cfg.law
-        if n_usable < n:
-            # keep the distance of the sensors' centroid; the orientation is held by task 2
-            l1 = self._l1_constant[usable].mean(axis=0, keepdims=True)
-            e1 = np.array([np.mean(e1_all[usable])])
-            j1 = l1 @ a_pinv
-            law = "gpm"
-        elif cfg.law == "gpm-full" or cfg.interaction == "full":
-            e1 = e1_all
-            # the sign-corrected full form of eq. (2) at the plane estimated online, for the
-            # beam model that is running
-            try:
-                j1 = baselines.full_distance_interaction(self.sensor_positions, distances,
-                                                         cfg.beam) @ a_pinv
-            except ModelError:
-                # distances no plane can produce (a crease in the cone): constant eq. (4)
-                j1 = self._l1_constant @ a_pinv
-        else:
-            e1 = e1_all
-            j1 = self._l1_constant @ a_pinv  # eq. (4), (16)
-        e2, j2 = self.pose_task.evaluate(a_pinv, pose, desired, check=False)
-        lambda2 = cfg.lambda1 * cfg.gain_ratio
-        e2_eff = e2.copy()
-        if cfg.feedforward and phase == "path":
-            e2_eff[:3] -= waypoint.velocity / lambda2
+    def _command(self, est: Estimate) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """``(l̇, e2, e3)``: the fusion law on T1 and T2, then T3 in ker(Âᵀ).
 
-        e3 = None
-        if law == "gpm-classic":
-            u = control.classic_gpm_velocity(j1, e1, j2, e2_eff, cfg.lambda1, lambda2,
-                                             rtol=cfg.rtol)
-        elif law == "pbvs":
-            u = baselines.pbvs_velocity(j2, e2_eff, lambda2, rtol=cfg.rtol)
-        elif law == "ivw":
-            w_d, w_v = self._ivw_weights
-            u = baselines.ivw_velocity(a_pinv, e1, e2_eff, pose[:3, :3], self.sensor_positions,
-                                       cfg.lambda1, lambda2, w_d, w_v, rtol=cfg.rtol)
-        else:
-            u = control.gpm_velocity(j1, e1, j2, e2_eff, cfg.lambda1, cfg.gain_ratio,
-                                     rtol=cfg.rtol)
-        tension = self._tension_task(t, pose, measurements) if cfg.tension_task else None
-        if tension is not None and n_usable == n:
-            # Third level of the stack of tasks, q̇3 = q̇2 + (J3 P12)⁺ (ė3* − J3 q̇2). The null
-            # space of [J1; J2] = L Â⁺ is exactly ker(Âᵀ) = span(N̂) (L = [L1; L2] has full
-            # column rank), so P12 = N̂ N̂ᵀ and (J3 N̂ N̂ᵀ)⁺ = N̂ (J3 N̂)⁺: a 2×2 problem, equal to
-            # control.stack_of_tasks (tested).
-            j3, e3 = tension
-            n_hat = uu[:, rank:]
-            # min-norm least squares by truncated SVD (LAPACK dgelss, relative threshold rtol)
-            j3n = j3 @ n_hat
-            rhs = -cfg.tension_gain * e3 - j3 @ u
-            _, sol, _, _, _, info = _dgelss(j3n, np.concatenate((rhs, np.zeros(max(
-                0, j3n.shape[1] - rhs.shape[0])))), cond=cfg.rtol)
-            z = sol[:j3n.shape[1]] if info == 0 else np.zeros(j3n.shape[1])
-            u = u + n_hat @ z
-        return self._finish(u, phase, e1_all, e2, waypoint, pose, e3, usable=usable,
-                            camera_age=camera_age)
-
-    def _tension_task(self, t: float, camera_pose: np.ndarray,
-                      measurements: Measurements) -> tuple[np.ndarray, np.ndarray] | None:
-        """Third task: internal tensions towards the largest-margin distribution.
-
-        A suspended robot cannot raise all its tensions at once (their vertical components
-        carry the weight), but it can choose how its cables share the load: the self-stress
-        directions are ker(Aᵀ). The camera's pose is too coarse for this (a few degrees of
-        error turn ker(Aᵀ) enough to let a cable go slack), so — as real CDPRs do with their
-        winch encoders — the task models the cables at the pose of the *forward kinematics* of
-        the measured winch lengths (nominal model, warm-started, refreshed every
-        ``tension_update_period``); without encoder lengths it falls back on the camera pose.
-
-        At that pose Â_k with orthonormal basis N of ker(Â_kᵀ), the target t* is the
-        distribution of largest margin to the tension limits (:meth:`Cdpr.tension_feasibility`,
-        a small LP, refreshed every ``tension_target_period``), and e3 = Nᵀ (t − t*). Paying out
-        cable at rate u with the platform at its new equilibrium changes the tensions by
-        ṫ = −K (I − Â (ÂᵀKÂ)⁻¹ ÂᵀK) u with K = diag(EA/l) (quasi-static, geometric stiffness
-        neglected), hence J3 = −Nᵀ K (I − Â (ÂᵀKÂ)⁻¹ ÂᵀK).
-
-        Returns:
-            (J3, e3), or None when the tensions are not measured.
+        With a sensor lost, T1 is the centroid's distance and the law the paper's. The tension
+        level is ``q̇3 = q̇2 + (J3 P12)⁺ (ė3* − J3 q̇2)``; the null space of [J1; J2] = L Â⁺ is
+        exactly ker(Âᵀ) = span(N̂) (L = [L1; L2] has full column rank), so P12 = N̂ N̂ᵀ and
+        (J3 N̂ N̂ᵀ)⁺ = N̂ (J3 N̂)⁺: a 2×2 problem, equal to :func:`~cdprfollow.control.laws.
+        stack_of_tasks` (tested).
         """
-        cfg = self.config
-        tensions = measurements.tensions
-        if tensions is None or not np.isfinite(tensions).all():
-            return None
-        if self._tension_model is None or t - self._tension_model_time \
-                >= cfg.tension_update_period - 1e-9:
-            pose = camera_pose
-            winch = measurements.cable_lengths
-            if winch is not None and np.isfinite(winch).all():
-                guess = self._fk_pose if self._fk_pose is not None else camera_pose
-                try:
-                    pose = self.robot.forward_kinematics(winch, guess, tol=1e-7)
-                    self._fk_pose = pose
-                except ConvergenceError:
-                    pose = camera_pose
-            lengths, u_p = self.robot.inverse_kinematics(pose)
-            a = self._forward_jacobian(u_p)
-            if self._tension_target is None or t - self._tension_target_time \
-                    >= cfg.tension_target_period - 1e-9:
-                self._tension_target = self.robot.tension_feasibility(pose).tensions
-                self._tension_target_time = t
-            uu, sv, _ = np.linalg.svd(a, full_matrices=True)
-            rank = int(np.sum(sv > cfg.rtol * sv[0]))
-            n_basis = uu[:, rank:]
-            k = self.robot.stiffness / lengths
-            ka = k[:, None] * a
-            rigid = np.linalg.solve(a.T @ ka, ka.T)          # (ÂᵀKÂ)⁻¹ ÂᵀK, 6×m
-            compliance = np.eye(a.shape[0]) - a @ rigid
-            self._tension_model = (n_basis, -(n_basis.T * k) @ compliance)
-            self._tension_model_time = t
-        n_basis, j3 = self._tension_model
-        e3 = n_basis.T @ (np.asarray(tensions, dtype=float) - self._tension_target)
-        return j3, e3
-
-    def _forward_jacobian(self, u_p: np.ndarray) -> np.ndarray:
-        """A of eq. (14) from the cable directions in F_p: rows [u_iᵀ, (b_i × u_i)ᵀ]."""
-        b_p = self.robot.anchors
-        a = np.empty((u_p.shape[0], 6))
-        a[:, :3] = u_p
-        a[:, 3] = b_p[:, 1] * u_p[:, 2] - b_p[:, 2] * u_p[:, 1]
-        a[:, 4] = b_p[:, 2] * u_p[:, 0] - b_p[:, 0] * u_p[:, 2]
-        a[:, 5] = b_p[:, 0] * u_p[:, 1] - b_p[:, 1] * u_p[:, 0]
-        return a
+        lost = not est.usable.all()
+        law = self._degraded_law if lost else self.law
+        primary = (self.centroid_task if lost else self.distance_task).compute(est)
+        secondary = self.pose_task.compute(est)
+        u = law.velocity(self._law_context, est, primary, secondary)
+        tension = self.tension_task.compute(est) if self.tension_task is not None else None
+        if tension is None or lost:
+            return u, secondary.error, None
+        u = control.kernel_task_velocity(u, est.kernel, tension.jacobian,
+                                         -self.config.tension_gain * tension.error,
+                                         rtol=self.config.rtol)
+        return u, secondary.error, tension.error
 
     def _finish(self, u: np.ndarray, phase: Phase, e1: np.ndarray, e2: np.ndarray,
                 waypoint: Waypoint | None, pose: np.ndarray | None,
@@ -679,16 +606,8 @@ class SurfaceFollowingController:
         cfg = self.config
         if not np.isfinite(u).all():
             u = np.zeros_like(u)
-        # uniform scaling (direction kept), as control.saturate and control.rate_limit
-        peak = float(np.abs(u).max())
-        scale = min(1.0, cfg.max_cable_velocity / peak) if peak > 0.0 else 1.0
-        u = u * scale
-        step = u - self._previous
-        peak_step = float(np.abs(step).max())
-        limit = cfg.max_cable_acceleration * cfg.period
-        rate_limited = peak_step > limit
-        if rate_limited:
-            u = self._previous + step * (limit / peak_step)
+        u, scale = saturate(u, cfg.max_cable_velocity)
+        u, step_scale = limit_step(self._previous, u, cfg.max_cable_acceleration * cfg.period)
         self._previous = u
-        return ControlOutput(u, phase, e1, e2, waypoint, pose, scale, e3, rate_limited,
+        return ControlOutput(u, phase, e1, e2, waypoint, pose, scale, e3, step_scale < 1.0,
                              usable, camera_age, tuple(self._tick_events))

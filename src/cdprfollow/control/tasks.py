@@ -2,12 +2,20 @@
 
 In the style of pink and mink, a task is an object with ``error(...)``,
 ``interaction_matrix(...)`` (the matrix L with ė = L v_p, v_p the platform twist (v, ω) in
-F_p) and ``jacobian(a_pinv, ...)`` (J = L A⁺, from cable velocities, eq. 16 and 19):
+F_p) and ``jacobian(a_pinv, ...)`` (J = L A⁺, from cable velocities, eq. 16 and 19), and
+the task protocol (:class:`Task`) the controller uses: ``compute(estimate)`` gives the error
+and the Jacobian from the tick's one :class:`~cdprfollow.control.estimate.Estimate`
+(``compute_error`` and ``compute_jacobian`` give each alone), as a :class:`TaskValue`:
 
 * :class:`DistanceTask` — T1, the distance sensors: e1 = s − s* (eq. 12), L1 from eq. (4)
   or from the sign-corrected eq. (2) with surface normals;
+* :class:`CentroidDistanceTask` — T1 with a sensor lost: the distance of the usable sensors'
+  centroid, one row;
 * :class:`PoseTask` — T2, the camera: e2 = (ʷt_p − ʷt_p*, θu(ᵖ*R_p)) (eq. 5, 6, 17) and
-  ᵖL2 = blockdiag(ʷR_p, L_θu) (eq. 7–9, corrected);
+  ᵖL2 = blockdiag(ʷR_p, L_θu) (eq. 7–9, corrected), with the waypoint's velocity as a
+  feed-forward;
+* :class:`~cdprfollow.control.tension.TensionTask` (its own module) — the third-priority
+  regulation of the internal tensions;
 * :func:`estimate_plane` — the local plane seen by three or more distance sensors, from which
   the full interaction matrix takes its normal when none is given.
 
@@ -17,7 +25,8 @@ down along the sensor beams; the nominal upright pose has ʷR_p = diag(1, −1, 
 
 from __future__ import annotations
 
-from typing import Literal
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Literal, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -25,7 +34,49 @@ from numpy.typing import ArrayLike, NDArray
 from cdprfollow.model import spatial
 from cdprfollow.errors import ModelError
 
+if TYPE_CHECKING:
+    from cdprfollow.control.estimate import Estimate
+
 Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class TaskValue:
+    """One task's error and Jacobian at one tick.
+
+    Attributes:
+        error: e, the task error (logged).
+        jacobian: J with ė = J l̇, (k, m), per metre of cable.
+        regulated: the error the law drives to zero, e − ė*/λ when the task has a
+            feed-forward ė* (the waypoint's velocity for T2); ``error`` otherwise.
+    """
+
+    error: Array
+    jacobian: Array
+    regulated: Array
+
+
+class Task(Protocol):
+    """The task protocol: error and Jacobian from the tick's estimate (pink/mink style)."""
+
+    def compute(self, estimate: Estimate) -> TaskValue:
+        """The task's error and Jacobian at ``estimate``."""
+        ...
+
+
+class _ComputeParts:
+    """``compute_error`` and ``compute_jacobian`` from ``compute`` (one evaluation each)."""
+
+    def compute(self, estimate: Estimate) -> TaskValue:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def compute_error(self, estimate: Estimate) -> Array:
+        """The task error e at ``estimate``."""
+        return self.compute(estimate).error
+
+    def compute_jacobian(self, estimate: Estimate) -> Array:
+        """The task Jacobian J (ė = J l̇) at ``estimate``."""
+        return self.compute(estimate).jacobian
 
 Model = Literal["constant", "full"]
 Beam = Literal["ray", "normal"]
@@ -228,7 +279,7 @@ def _check_a_pinv(func: str, a_pinv: ArrayLike) -> Array:
     return a
 
 
-class DistanceTask:
+class DistanceTask(_ComputeParts):
     """Main task T1: keep every distance reading at s* (eq. 12); interaction matrix eq. (4).
 
     Args:
@@ -339,12 +390,52 @@ class DistanceTask:
         a = _check_a_pinv("DistanceTask.jacobian", a_pinv)
         return self.interaction_matrix(distances, normals) @ a
 
+    def compute(self, estimate: Estimate) -> TaskValue:
+        """e1 (eq. 12) and J1 = L1 Â⁺ (eq. 16) at the tick's distances and Â⁺.
+
+        The full model takes its normal from the plane the distances give
+        (:func:`estimate_plane`, same beam model); distances no plane can produce (a crease in
+        the cone) fall back on the constant eq. (4) for this tick.
+
+        Raises:
+            ModelError: a distance reading is not finite.
+        """
+        e1 = self.error(estimate.distances)
+        l1: Array = self._constant
+        if self.model == "full":
+            try:
+                l1 = self.interaction_matrix(estimate.distances)
+            except ModelError:
+                pass
+        return TaskValue(e1, l1 @ estimate.a_pinv, e1)
+
+
+class CentroidDistanceTask(_ComputeParts):
+    """T1 with a sensor lost: keep the distance of the usable sensors' centroid at s*.
+
+    One row: the mean of the usable sensors' errors and of their rows of the constant eq. (4)
+    (the orientation is then held by task 2). Used by the controller in phase ``"degraded"``.
+
+    Args:
+        task: the full-row distance task whose sensors and s* it uses.
+    """
+
+    def __init__(self, task: DistanceTask) -> None:
+        self.task = task
+
+    def compute(self, estimate: Estimate) -> TaskValue:
+        """e = mean of the usable errors (m), J = mean of their constant rows times Â⁺."""
+        usable = estimate.usable
+        l1 = self.task._constant[usable].mean(axis=0, keepdims=True)
+        e1 = np.array([np.mean(self.task.error(estimate.distances)[usable])])
+        return TaskValue(e1, l1 @ estimate.a_pinv, e1)
+
 
 def _pose(func: str, name: str, value: ArrayLike) -> Array:
     return spatial.check_pose(f"{func}: {name}", value)
 
 
-class PoseTask:
+class PoseTask(_ComputeParts):
     """Secondary task T2: PBVS on the camera's platform pose, eq. (5), (6), (17).
 
     e2 = (ʷt_p − ʷt_p*, θu) with θu of ᵖ*R_p = (ʷR_p*)ᵀ ʷR_p, and
@@ -355,7 +446,30 @@ class PoseTask:
     blockdiag(ʷR_p, ʷR_p): L_ω ≈ I holds for a rotation error expressed in F_w, not for θu
     of ᵖ*R_p, and with z_p down (ʷR_p ≈ diag(1, −1, −1)) it flips the sign of the yaw
     feedback (docs/design.md §2).
+
+    Args:
+        feedforward_gain: λ2 (1/s) of a waypoint-velocity feed-forward in :meth:`compute`:
+            on the path, the regulated error is ``e2 − (v*, 0)/λ2`` (v* the waypoint's
+            velocity), which removes the v*/λ2 lag of the position; None: no feed-forward.
     """
+
+    def __init__(self, feedforward_gain: float | None = None) -> None:
+        if feedforward_gain is not None and not (feedforward_gain > 0.0
+                                                 and np.isfinite(feedforward_gain)):
+            raise ModelError(f"PoseTask: feedforward_gain must be finite and > 0 (1/s) or "
+                             f"None, got {feedforward_gain!r}")
+        self.feedforward_gain = feedforward_gain
+
+    def compute(self, estimate: Estimate) -> TaskValue:
+        """e2 (eq. 17) and J2 = ᵖL2 Â⁺ (eq. 19) against the tick's waypoint; on the path,
+        with the feed-forward in ``regulated``."""
+        e2, j2 = self.evaluate(estimate.a_pinv, estimate.pose, estimate.desired_pose,
+                               check=False)
+        regulated = e2
+        if self.feedforward_gain is not None and estimate.phase == "path":
+            regulated = e2.copy()
+            regulated[:3] -= estimate.waypoint.velocity / self.feedforward_gain
+        return TaskValue(e2, j2, regulated)
 
     def error(self, pose: ArrayLike, desired_pose: ArrayLike) -> Array:
         """e2 = s_v − s_v* (eq. 17), shape (6,): position error (m) then θu (rad).

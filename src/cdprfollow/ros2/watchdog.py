@@ -17,6 +17,8 @@ from typing import Mapping
 
 import numpy as np
 
+from cdprfollow.control.limits import limit_step, saturate
+
 
 @dataclass
 class InputMonitor:
@@ -57,12 +59,9 @@ class InputMonitor:
 
 def rate_limit(previous: np.ndarray, target: np.ndarray, max_step: float) -> np.ndarray:
     """Move from ``previous`` towards ``target`` by at most ``max_step`` per component
-    (uniform scaling of the step, as the controller's own limit: the direction is kept)."""
-    step = target - previous
-    peak = float(np.abs(step).max()) if step.size else 0.0
-    if peak > max_step:
-        return previous + step * (max_step / peak)
-    return target.copy()
+    (uniform scaling of the step, the controller's own limit:
+    :func:`cdprfollow.control.limits.limit_step`)."""
+    return limit_step(previous, target, max_step)[0]
 
 
 class CommandWatchdog:
@@ -103,10 +102,7 @@ class CommandWatchdog:
         events: list[str] = []
         ok = healthy and command is not None and bool(np.isfinite(command).all())
         if ok:
-            target = np.asarray(command, dtype=float)
-            peak = float(np.abs(target).max()) if target.size else 0.0
-            if peak > self.max_velocity:
-                target = target * (self.max_velocity / peak)
+            target, _ = saturate(command, self.max_velocity)
             if self.stopping:
                 events.append("watchdog: inputs fresh again, control resumes (ramped)")
             self.stopping = False

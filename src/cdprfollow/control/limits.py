@@ -1,0 +1,110 @@
+"""What bounds the command: saturation of the cable velocities and of their rate of change.
+
+None of the laws bounds its output; these are how a caller does it, and the one implementation
+the controller (:meth:`SurfaceFollowingController.update
+<cdprfollow.control.controller.SurfaceFollowingController.update>`) and the ROS 2 watchdog
+(:class:`cdprfollow.ros2.watchdog.CommandWatchdog`) use. Both bounds scale uniformly: the
+direction of the command (or of its change) is kept, hence the direction of the platform twist
+and the priority between tasks.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from cdprfollow.control._checks import _gain, _require_finite
+from cdprfollow.errors import ModelError
+
+Array = NDArray[np.float64]
+
+
+def saturate(velocity: ArrayLike, max_abs: float | ArrayLike) -> tuple[Array, float]:
+    """Uniform scaling so that every |l̇_i| ≤ max_abs (the direction is preserved).
+
+    None of the laws bounds its output; this is how a caller does it. Uniform
+    scaling keeps the ratios between cables, hence the direction of the platform twist and
+    the priority between tasks (every task is slowed by the same factor).
+
+    Args:
+        velocity: cable velocities (m/s), shape (m,).
+        max_abs: bound (m/s), > 0; a scalar or one bound per cable.
+
+    Returns:
+        ``(scaled velocity, scale)`` with scale in (0, 1] (1: not saturated), for logging.
+    """
+    v = np.asarray(velocity, dtype=np.float64)
+    bound = np.asarray(max_abs, dtype=np.float64)
+    if not (np.all(bound > 0) and np.all(np.isfinite(bound))):
+        raise ModelError(f"saturate: max_abs must be finite and > 0, got {max_abs!r}")
+    try:
+        bound = np.broadcast_to(bound, v.shape)
+    except ValueError:
+        raise ModelError(f"saturate: max_abs must be a scalar or have the shape of velocity "
+                         f"{v.shape}, got shape {np.shape(max_abs)}") from None
+    _require_finite("saturate", "velocity", v)
+    mag = np.abs(v)
+    over = mag > bound
+    if not over.any():
+        return v.copy(), 1.0
+    scale = float(np.min(bound[over] / mag[over]))
+    return v * scale, scale
+
+
+def limit_step(previous: ArrayLike, target: ArrayLike,
+               max_step: float | ArrayLike) -> tuple[Array, float]:
+    """Move from ``previous`` towards ``target`` by at most ``max_step`` per component.
+
+    The step ``target − previous`` is scaled uniformly (:func:`saturate`), so its direction is
+    kept; a step within the bound returns ``target`` itself (a copy, exactly).
+
+    Args:
+        previous: previous command (m/s), shape (m,).
+        target: wanted command (m/s), shape (m,).
+        max_step: bound on |Δl̇_i| (m/s), > 0; a scalar or one per cable.
+
+    Returns:
+        ``(command, scale)``: the limited command (m/s), shape (m,), and the scale applied to
+        the step, in (0, 1] (1: not limited).
+
+    Raises:
+        ModelError: shapes differ, a non-finite command, or a bound that is not finite and > 0.
+    """
+    prev = np.asarray(previous, dtype=np.float64)
+    v = np.asarray(target, dtype=np.float64)
+    if prev.shape != v.shape:
+        raise ModelError(f"limit_step: previous must have the shape of target {v.shape}, "
+                         f"got {prev.shape}")
+    step, scale = saturate(v - prev, max_step)
+    if scale == 1.0:
+        return v.copy(), 1.0
+    return prev + step, scale
+
+
+def rate_limit(velocity: ArrayLike, previous: ArrayLike, max_accel: float | ArrayLike,
+               dt: float) -> Array:
+    """Limit the change of the command: every |l̇_i − l̇_i,prev| ≤ max_accel·dt.
+
+    The change is scaled uniformly (its direction is preserved), as in :func:`saturate`;
+    :func:`limit_step` with ``max_step = max_accel·dt``, which also returns the scale.
+
+    Args:
+        velocity: new command (m/s), shape (m,).
+        previous: previous command (m/s), shape (m,).
+        max_accel: bound on |d l̇_i / dt| (m/s²), > 0; scalar or one per cable.
+        dt: time since the previous command (s), > 0.
+
+    Returns:
+        The limited command (m/s), shape (m,): ``velocity`` itself when within the bound.
+    """
+    v = np.asarray(velocity, dtype=np.float64)
+    prev = np.asarray(previous, dtype=np.float64)
+    if prev.shape != v.shape:
+        raise ModelError(f"rate_limit: previous must have the shape of velocity {v.shape}, "
+                         f"got {prev.shape}")
+    step = _gain("rate_limit", "dt", dt)
+    accel = np.asarray(max_accel, dtype=np.float64)
+    if not (np.all(accel > 0) and np.all(np.isfinite(accel))):
+        raise ModelError(f"rate_limit: max_accel must be finite and > 0, got {max_accel!r}")
+    _require_finite("rate_limit", "previous", prev)
+    return limit_step(prev, v, accel * step)[0]
