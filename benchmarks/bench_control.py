@@ -25,7 +25,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from cdprfollow.control import laws as control
+from cdprfollow import control
 from cdprfollow.model import spatial as sp
 
 RCOND = 1e-6

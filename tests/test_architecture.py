@@ -140,7 +140,6 @@ def test_every_folder_is_a_layer() -> None:
 
 # Being removed by the restructure; this set must end empty.
 _PENDING = {
-    "cdprfollow.control.baselines imports cdprfollow.sim.sensors.camera",
     "cdprfollow.sim.world imports cdprfollow.study.log",
     "cdprfollow.viz.foxglove_log imports cdprfollow.study.experiment",
     "cdprfollow.viz.foxglove_log imports cdprfollow.study.files",

@@ -20,7 +20,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cdprfollow.control import laws as control
+from cdprfollow import control
+from cdprfollow.control import batch
 from cdprfollow.model import spatial as sp
 from cdprfollow.errors import ModelError
 
@@ -360,13 +361,13 @@ def test_batch_fast_path_certifies_realistic_problems() -> None:
     rng = np.random.default_rng(9)
     (j1, e1, j2, e2), _ = stack_problems(rng, 200)
     ones = np.ones(200)
-    _, certified = control._gpm_batch_orthogonal(j1, e1, j2, e2, ones, ones,
+    _, certified = batch._gpm_batch_orthogonal(j1, e1, j2, e2, ones, ones,
                                                  control.DEFAULT_RTOL)
     assert certified.mean() >= 0.95
     # Ill-conditioned or rank-deficient J1 is never certified (its SVD would truncate).
     bad = j1.copy()
     bad[:, 2] = bad[:, 1] + 1e-9 * bad[:, 0]
-    _, certified = control._gpm_batch_orthogonal(bad, e1, j2, e2, ones, ones,
+    _, certified = batch._gpm_batch_orthogonal(bad, e1, j2, e2, ones, ones,
                                                  control.DEFAULT_RTOL)
     assert not certified.any()
 

@@ -71,7 +71,7 @@ def test_primary_task_is_exact_and_tension_task_equals_the_stack(settled) -> Non
     cfg = twin.config
     np.testing.assert_allclose(j1 @ out.cable_velocity, -cfg.lambda1 * out.e1, atol=1e-9)
     # the same law through the recursive stack
-    j3, e3 = twin._tension_model[1], out.e3
+    j3, e3 = twin.tension_task.jacobian, out.e3
     e2_eff = out.e2.copy()
     e2_eff[:3] -= out.waypoint.velocity / (cfg.lambda1 * cfg.gain_ratio)
     stack = control.stack_of_tasks(

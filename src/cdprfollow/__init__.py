@@ -27,9 +27,9 @@ _EXPORTS: dict[str, str] = {
     "check_line": "control.preflight",
     "FaultSpec": "sim.faults",
     # the control law on your own matrices
-    "gpm_velocity": "control.laws",
-    "classic_gpm_velocity": "control.laws",
-    "saturate": "control.laws",
+    "gpm_velocity": "control",
+    "classic_gpm_velocity": "control",
+    "saturate": "control",
     # robots and surfaces
     "Cdpr": "model.cdpr",
     "acrobot": "model.robots",
@@ -89,7 +89,7 @@ def __dir__() -> list[str]:
 if TYPE_CHECKING:  # for type checkers and IDEs: the same names, imported eagerly
     from cdprfollow.model.cdpr import Cdpr
     from cdprfollow.study.compare import run_compare
-    from cdprfollow.control.laws import classic_gpm_velocity, gpm_velocity, saturate
+    from cdprfollow.control import classic_gpm_velocity, gpm_velocity, saturate
     from cdprfollow.control.controller import (ControllerConfig, ControlOutput, Measurements,
                                        SurfaceFollowingController)
     from cdprfollow.errors import (CdprFollowError, ConvergenceError, InfeasibleError,

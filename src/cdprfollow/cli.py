@@ -172,10 +172,11 @@ def _cmd_camera_accuracy(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
+    from cdprfollow.control.fusion import LAW_NAMES
     from cdprfollow.study.compare import parse_laws, run_compare
     from cdprfollow.study.sweep import seeds_from
 
-    laws = parse_laws(args.laws)
+    laws = parse_laws(args.laws) if args.laws is not None else list(LAW_NAMES)
     seeds = seeds_from(args.seeds, args.first_seed)
     out = Path(args.out)
     print(f"comparing {', '.join(laws)} on {args.scenario}, seeds {seeds[0]}–{seeds[-1]} ...",
@@ -317,9 +318,10 @@ def build_parser() -> argparse.ArgumentParser:
                                       "an interrupted comparison in the same directory.")
     cmp_.add_argument("scenario", nargs="?", default="acrobot",
                       help="built-in scenario name or path to a TOML file (default: acrobot)")
-    cmp_.add_argument("--laws", default="gpm,gpm-classic,pbvs,ivw,gpm-full",
+    cmp_.add_argument("--laws", default=None,
                       help="comma-separated laws; the first is the reference of the ratios "
-                           "(default: gpm,gpm-classic,pbvs,ivw,gpm-full)")
+                           "(default: every law of the registry "
+                           "cdprfollow.control.fusion.LAWS, in its order)")
     cmp_.add_argument("--out", required=True, metavar="DIR", help="output directory")
     cmp_.add_argument("--no-figures", action="store_true", help="skip comparison.png")
     _add_parallel_options(cmp_)

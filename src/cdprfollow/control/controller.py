@@ -5,18 +5,23 @@ receives only measurement values (distances, camera tag poses, optionally winch 
 never the plant's state (docs/design.md §4). As in the paper, the cable directions in A and ʷR_p
 in L2 come from the camera's pose estimate of the platform.
 
-Per tick (:meth:`SurfaceFollowingController.update`):
+Per tick (:meth:`SurfaceFollowingController.update`): ingest (the monitor, the held tag
+poses) → plan (hold, path, pause) → phase → command:
 
 1. ʷT̂_p from the platform tag: ʷT̂_tag · (ᵖT_tag)⁻¹ with the nominal mounting;
-2. Â = A(ʷT̂_p) (eq. 14) and its truncated pseudo-inverse;
-3. the main task (eq. 12, 16): e1 = s − s*, J1 = L1 Â⁺ (constant eq. 4, or the full
-   sign-corrected form with normals estimated from the distances);
-4. the secondary task (eq. 17, 19): e2 = s_v − s_v*(t) against the current waypoint,
-   J2 = ᵖL2 Â⁺ with ᵖL2 = blockdiag(ʷR̂_p, L_θu);
-5. the fusion law: eq. (23)/(24), or the classic gradient projection; with measured
-   tensions, a third-priority task regulating the internal tensions (ker Âᵀ) through the
-   recursive stack of tasks;
-6. saturation of the cable velocities and of their rate of change.
+2. one :class:`~cdprfollow.control.estimate.Estimate`: Â = A(ʷT̂_p) (eq. 14), its truncated
+   pseudo-inverse and ker(Âᵀ) from one SVD, the distances, the waypoint;
+3. the tasks compute their errors and Jacobians from it (:mod:`cdprfollow.control.tasks`): the
+   main task (eq. 12, 16) e1 = s − s*, J1 = L1 Â⁺ (constant eq. 4, or the full sign-corrected
+   form with normals estimated from the distances); the secondary task (eq. 17, 19)
+   e2 = s_v − s_v*(t) against the current waypoint, J2 = ᵖL2 Â⁺ with
+   ᵖL2 = blockdiag(ʷR̂_p, L_θu), with the waypoint's velocity as a feed-forward;
+4. the fusion law of ``ControllerConfig.law`` from the registry
+   (:data:`cdprfollow.control.fusion.LAWS`): eq. (23)/(24), the classic gradient projection or
+   a baseline; with measured tensions, a third-priority task regulating the internal tensions
+   in ker Âᵀ (:class:`~cdprfollow.control.tension.TensionTask`);
+5. saturation of the cable velocities and of their rate of change
+   (:mod:`cdprfollow.control.limits`).
 
 Around the law, the controller watches its inputs (:mod:`cdprfollow.control.monitoring`): distance
 readings are accepted or rejected (no echo, spike, stuck, inconsistent) and a sensor is used
@@ -233,8 +238,21 @@ class SurfaceFollowingController:
     def __init__(self, robot: Cdpr, sensor_positions: np.ndarray, mp_tag_mounting: np.ndarray,
                  config: ControllerConfig | None = None) -> None:
         self.robot = robot
-        self.config = cfg = config if config is not None else ControllerConfig()
         self.sensor_positions = np.array(sensor_positions, dtype=float)
+        self.tension_task: TensionTask | None = None
+        """T3, the internal tensions (3rd priority), or None."""
+        self.config = config if config is not None else ControllerConfig()
+        self._tag_mounting_inv = spatial.se3_inv(np.asarray(mp_tag_mounting, dtype=float))
+        self.reset()
+
+    @property
+    def config(self) -> ControllerConfig:
+        """Gains and limits; setting it rebuilds the law and the tasks (their state is kept)."""
+        return self._config
+
+    @config.setter
+    def config(self, cfg: ControllerConfig) -> None:
+        self._config = cfg
         self.law = get_law(cfg.law)
         """The fusion law of ``config.law`` (:data:`cdprfollow.control.fusion.LAWS`)."""
         self._degraded_law = get_law("gpm")  # with a sensor lost: the centroid under eq. (24)
@@ -247,9 +265,14 @@ class SurfaceFollowingController:
         """T1 with a sensor lost (phase ``"degraded"``)."""
         self.pose_task = PoseTask(feedforward_gain=lambda2 if cfg.feedforward else None)
         """T2, eq. (17), (19), with the waypoint-velocity feed-forward."""
-        self.tension_task = TensionTask(robot, cfg.rtol, cfg.tension_update_period,
-                                        cfg.tension_target_period) if cfg.tension_task else None
-        """T3, the internal tensions (3rd priority), or None."""
+        if not cfg.tension_task:
+            self.tension_task = None
+        elif self.tension_task is None:
+            self.tension_task = TensionTask(self.robot, cfg.rtol, cfg.tension_update_period,
+                                            cfg.tension_target_period)
+        else:  # keep the model and the target
+            self.tension_task.configure(cfg.rtol, cfg.tension_update_period,
+                                        cfg.tension_target_period)
         # ivw: constant weights from the nominal layout and the configured sensor variances
         weights = baselines.ivw_weights(
             baselines.distance_feature_variances(self.sensor_positions, cfg.ivw_distance_std),
@@ -257,8 +280,6 @@ class SurfaceFollowingController:
                                                cfg.ivw_camera_rotation_std))
         self._law_context = LawContext(cfg.lambda1, cfg.gain_ratio, lambda2, cfg.rtol,
                                        self.sensor_positions, weights)
-        self._tag_mounting_inv = spatial.se3_inv(np.asarray(mp_tag_mounting, dtype=float))
-        self.reset()
 
     def reset(self) -> None:
         """Forget every held measurement, the plan, the events and the previous command."""

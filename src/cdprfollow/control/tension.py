@@ -48,14 +48,18 @@ class TensionTask:
 
     def __init__(self, robot: Cdpr, rtol: float, update_period: float,
                  target_period: float) -> None:
+        self.robot = robot
+        self.configure(rtol, update_period, target_period)
+        self.reset()
+
+    def configure(self, rtol: float, update_period: float, target_period: float) -> None:
+        """Change the threshold and the refresh periods; the model and the target are kept."""
         for name, value in (("update_period", update_period), ("target_period", target_period)):
             if not value >= 0.0:
                 raise ModelError(f"TensionTask: {name} must be >= 0 (s), got {value!r}")
-        self.robot = robot
         self.rtol = float(rtol)
         self.update_period = float(update_period)
         self.target_period = float(target_period)
-        self.reset()
 
     def reset(self) -> None:
         """Forget the model, the target and the forward-kinematics warm start."""

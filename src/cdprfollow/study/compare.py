@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from cdprfollow.control.controller import LAWS
+from cdprfollow.control.fusion import LAW_NAMES
 from cdprfollow.study.files import atomic_path, write_text_atomic
 from cdprfollow.study.sweep import SweepError, SweepSummary, load_results, run_sweep
 
@@ -47,9 +47,10 @@ def parse_laws(text: str) -> list[str]:
     laws = [x.strip() for x in text.split(",") if x.strip()]
     if not laws:
         raise SweepError("--laws: expected a comma-separated list, e.g. gpm,pbvs,ivw")
-    bad = [x for x in laws if x not in LAWS]
+    bad = [x for x in laws if x not in LAW_NAMES]
     if bad:
-        raise SweepError(f"--laws: unknown law {bad[0]!r}; expected some of {', '.join(LAWS)}")
+        raise SweepError(f"--laws: unknown law {bad[0]!r}; expected some of "
+                         f"{', '.join(LAW_NAMES)}")
     if len(set(laws)) != len(laws):
         raise SweepError(f"--laws {text!r}: a law is listed twice")
     return laws

@@ -137,7 +137,16 @@ def controller_config(s: Scenario) -> ControllerConfig:
         preflight_position_margin=s.safety.preflight_position_margin,
         preflight_spacing=s.safety.preflight_spacing, tension_margin=s.robot.tension_margin,
         slack_tension=s.safety.slack_tension, start_tolerance=s.safety.start_tolerance,
-        start_timeout=s.safety.start_timeout)
+        start_timeout=s.safety.start_timeout, ivw_camera_rotation_std=ivw_camera_rotation_std())
+
+
+def ivw_camera_rotation_std() -> float:
+    """σ_rot (rad) the ``ivw`` baseline weights each camera tilt with (eq. 10): the camera
+    model's documented defaults (:class:`CameraSpec`), constants rather than a run's drawn
+    errors — two tags' normal errors, the platform tag's mounting, one frame's noise per tag."""
+    d = {f.name: f.default for f in dataclasses.fields(CameraSpec)}
+    return math.sqrt(2.0 * d["normal_std"] ** 2 + d["mount_rotation_std"] ** 2
+                     + 2.0 * d["noise_rotation_std"] ** 2)
 
 
 def fault_injector(s: Scenario) -> FaultInjector | None:

@@ -26,6 +26,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
 
+from cdprfollow.control.fusion import LAW_NAMES
 from cdprfollow.errors import ScenarioError
 
 Provenance = Literal["paper", "derived", "chosen"]
@@ -258,7 +259,7 @@ class TaskConfig:
     interaction: Literal["constant", "full"] = _f(
         "constant", "-", "distance interaction matrix: the paper's constant eq. (4), or the full "
         "sign-corrected form with normals estimated online", "paper")
-    law: Literal["gpm", "gpm-classic", "pbvs", "ivw", "gpm-full"] = _f(
+    law: Literal[LAW_NAMES] = _f(  # type: ignore[valid-type]
         "gpm", "-", "fusion law: `gpm` eq. (24); baselines (cdprfollow.control.baselines): "
         "`gpm-classic` classic gradient projection, `pbvs` the camera alone, `ivw` feature-level "
         "inverse-variance weighting of z, roll, pitch (eq. 10–11), `gpm-full` eq. (24) with the "
