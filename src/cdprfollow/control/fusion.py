@@ -71,6 +71,8 @@ class FusionLaw:
         interaction: ``"full"`` forces T1's full interaction matrix; None: the configuration's.
         uses_distances: whether the law regulates the distance (the path's start then waits
             for the platform to settle at s*).
+        prioritised: T1 has strict priority (J1 l̇ = −λ1 e1 whatever e2, and T2 acts in
+            ker J1): the gradient projection laws.
     """
 
     name: str
@@ -78,6 +80,7 @@ class FusionLaw:
     velocity: LawFunction
     interaction: Literal["full"] | None = None
     uses_distances: bool = True
+    prioritised: bool = True
 
 
 def _gpm(ctx: LawContext, est: Estimate, t1: TaskValue, t2: TaskValue) -> Array:
@@ -105,9 +108,10 @@ LAWS: Mapping[str, FusionLaw] = MappingProxyType({law.name: law for law in (
     FusionLaw("gpm", "eq. (24), the paper's gradient projection", _gpm),
     FusionLaw("gpm-classic", "classic gradient projection, l̇ = −λ1 J1⁺ e1 − λ2 P1 J2⁺ e2",
               _classic),
-    FusionLaw("pbvs", "the camera alone, l̇ = −λ2 J2⁺ e2", _pbvs, uses_distances=False),
+    FusionLaw("pbvs", "the camera alone, l̇ = −λ2 J2⁺ e2", _pbvs, uses_distances=False,
+              prioritised=False),
     FusionLaw("ivw", "feature-level inverse-variance weighting of z, roll, pitch (eq. 10–11)",
-              _ivw),
+              _ivw, prioritised=False),
     FusionLaw("gpm-full", "eq. (24) with the full distance interaction matrix of the running "
               "beam model", _gpm, interaction="full"),
 )})
