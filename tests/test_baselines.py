@@ -13,7 +13,7 @@ from cdprfollow.control import baselines as bl
 from cdprfollow.model import spatial as sp
 from cdprfollow.control.controller import LAWS, ControllerConfig, Measurements
 from cdprfollow.errors import ModelError
-from cdprfollow.study.experiment import build_experiment
+from cdprfollow.study.experiment import build_experiment, controller_config, ivw_camera_rotation_std
 from cdprfollow.study.scenario import load_scenario
 from cdprfollow.sim.sensors.distance import DistanceSensorArray, DistanceSensorSpec
 from cdprfollow.sim.world import world_tag_poses
@@ -44,6 +44,11 @@ def test_ivw_constants_follow_the_documented_models() -> None:
     # σ_rot from CameraSpec defaults: √(2·2² + 1² + 2·0.3²) degrees
     assert math.degrees(bl.SIGMA_CAMERA_ROTATION) == pytest.approx(
         math.sqrt(2 * 2.0 ** 2 + 1.0 + 2 * 0.3 ** 2), rel=1e-9)
+    # the control side's constant is the camera model's, which the study passes, bit for bit
+    assert bl.SIGMA_CAMERA_ROTATION == ivw_camera_rotation_std()
+    cfg = controller_config(load_scenario("acrobot"))
+    assert (cfg.ivw_distance_std, cfg.ivw_camera_position_std, cfg.ivw_camera_rotation_std) \
+        == (bl.SIGMA_DISTANCE, bl.SIGMA_CAMERA_POSITION, bl.SIGMA_CAMERA_ROTATION)
     vd = bl.distance_feature_variances(POSITIONS)
     # three sensors: the mean distance has σ_d/√3
     assert math.sqrt(vd[0]) == pytest.approx(bl.SIGMA_DISTANCE / math.sqrt(3), rel=1e-3)
@@ -157,3 +162,23 @@ def test_full_interaction_is_the_jacobian_of_the_running_sensor_model(kind, beam
     np.testing.assert_allclose(l1, task.interaction_matrix(d), atol=1e-14)
     a_pinv = np.random.default_rng(1).normal(size=(6, 8))
     np.testing.assert_allclose(l1 @ a_pinv, task.jacobian(a_pinv, d), atol=1e-12)
+
+
+def test_ivw_weights_come_from_the_configuration() -> None:
+    """The ivw law reads its variances from ControllerConfig (no camera model in control/)."""
+    from cdprfollow.control.controller import SurfaceFollowingController
+    from cdprfollow.model import robots
+
+    mount = sp.make_pose(np.eye(3), [0.0, 0.09, -0.075])
+    default = SurfaceFollowingController(robots.acrobot(), POSITIONS, mount,
+                                         ControllerConfig(law="ivw"))
+    w_d, _ = default._law_context.ivw_weights
+    expected, _ = bl.ivw_weights(bl.distance_feature_variances(POSITIONS),
+                                 bl.camera_feature_variances())
+    np.testing.assert_array_equal(w_d, expected)
+    noisy = SurfaceFollowingController(robots.acrobot(), POSITIONS, mount, ControllerConfig(
+        law="ivw", ivw_distance_std=0.07, ivw_camera_rotation_std=1e-3))
+    w_noisy, _ = noisy._law_context.ivw_weights
+    assert np.all(w_noisy < w_d)          # noisier distances, a better camera: less weight
+    with pytest.raises(ModelError, match="ivw_camera_position_std"):
+        ControllerConfig(ivw_camera_position_std=0.0)

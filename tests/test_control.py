@@ -515,3 +515,35 @@ def test_rate_limit() -> None:
         control.rate_limit(new, prev, 1.0, 0.0)
     with pytest.raises(ModelError, match="max_accel"):
         control.rate_limit(new, prev, -1.0, 0.1)
+
+
+def test_limit_step_returns_the_target_exactly_and_the_scale() -> None:
+    from cdprfollow.control.limits import limit_step
+
+    prev = np.array([0.1, -0.2, 0.3])
+    target = np.array([0.3, -0.1, 0.25])          # |Δ| ≤ 0.2: within the bound
+    out, scale = limit_step(prev, target, 0.2)
+    assert scale == 1.0 and out is not target
+    np.testing.assert_array_equal(out, target)   # not prev + (target − prev)
+    out, scale = limit_step(prev, prev + [0.4, 0.2, 0.0], 0.1)
+    assert scale == pytest.approx(0.25)
+    np.testing.assert_allclose(out, prev + [0.1, 0.05, 0.0])
+    with pytest.raises(ModelError, match="shape"):
+        limit_step(prev, target[:2], 0.1)
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.floats(-1.0, 1.0), min_size=8, max_size=8),
+       st.lists(st.floats(-1.0, 1.0), min_size=8, max_size=8), st.floats(1e-3, 1.0))
+def test_the_watchdog_shapes_with_the_same_limits(prev: list[float], target: list[float],
+                                                   bound: float) -> None:
+    """One implementation: the ROS 2 watchdog's rate limit and saturation are limits'."""
+    from cdprfollow.control.limits import limit_step
+    from cdprfollow.ros2.watchdog import CommandWatchdog, rate_limit as watchdog_rate_limit
+
+    p, t = np.array(prev), np.array(target)
+    np.testing.assert_array_equal(watchdog_rate_limit(p, t, bound), limit_step(p, t, bound)[0])
+    wd = CommandWatchdog(8, bound, 1.0, 0.1)
+    wd.output = p.copy()
+    out, _ = wd.step(t, healthy=True)
+    np.testing.assert_array_equal(out, limit_step(p, control.saturate(t, bound)[0], 0.1)[0])

@@ -362,3 +362,93 @@ def test_pose_error_is_zero_at_the_desired_pose_and_odd(angle: float, seed: int)
 def test_pose_task_validation(pose: np.ndarray, match: str) -> None:
     with pytest.raises(ModelError, match=match):
         PoseTask().error(pose, np.eye(4))
+
+
+# -- the task protocol: compute(estimate) ---------------------------------------------------------
+
+from cdprfollow.control.estimate import Estimate  # noqa: E402
+from cdprfollow.control.tasks import CentroidDistanceTask, TaskValue  # noqa: E402
+from cdprfollow.control.trajectory import Waypoint  # noqa: E402
+
+
+def identity_estimate(pose, distances, desired, *, usable=None, phase="hold",
+                      velocity=(0.0, 0.0, 0.0)) -> Estimate:
+    """An estimate whose Â⁺ is the identity (6 × 6): a task's Jacobian is then its L, which
+    the finite differences of the platform twist check."""
+    s = np.asarray(distances, dtype=float)
+    wp = Waypoint(time=0.0, position=desired[:3, 3], rotation=desired[:3, :3],
+                  velocity=np.asarray(velocity, dtype=float))
+    return Estimate(0.0, pose, np.eye(6), np.eye(6), np.zeros((6, 0)), 6, np.ones(6), s,
+                    np.ones(s.size, bool) if usable is None else np.asarray(usable), wp,
+                    desired, phase)
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("beam", ["ray", "normal"])
+def test_distance_task_compute_matches_fd(seed: int, beam: str) -> None:
+    """The full model's compute(): J1 (at Â⁺ = I) is the FD Jacobian of the running sensor
+    model on a tilted plane; the constant model's is eq. (4)."""
+    rng = np.random.default_rng(seed)
+    task = DistanceTask(SENSORS, model="full", beam=beam)
+    pose, point_w, normal_w = plane_setup(rng)
+    dist = lambda t: sensor_distances(t, SENSORS, task.sensor_axis, point_w, normal_w, beam)
+    value = task.compute(identity_estimate(pose, dist(pose), pose))
+    np.testing.assert_allclose(value.jacobian, fd_jacobian(dist, pose), atol=FD_TOL)
+    np.testing.assert_allclose(value.error, dist(pose) - 0.2)
+    assert value.regulated is value.error
+    np.testing.assert_array_equal(task.compute_jacobian(identity_estimate(pose, dist(pose),
+                                                                          pose)),
+                                  value.jacobian)
+    constant = DistanceTask(SENSORS, beam=beam).compute(identity_estimate(pose, dist(pose), pose))
+    np.testing.assert_array_equal(constant.jacobian, DistanceTask(SENSORS).interaction_matrix())
+
+
+def test_full_distance_task_falls_back_on_eq4_for_distances_no_plane_gives() -> None:
+    task = DistanceTask(SENSORS, model="full", beam="normal")
+    pose = sp.make_pose(R_UPRIGHT, [0.6, 0.5, 0.5])
+    crease = np.array([0.1, 0.3, 0.1])  # differences larger than the baseline
+    with pytest.raises(ModelError):
+        task.interaction_matrix(crease)
+    value = task.compute(identity_estimate(pose, crease, pose))
+    np.testing.assert_array_equal(value.jacobian, DistanceTask(SENSORS).interaction_matrix())
+
+
+@pytest.mark.parametrize("lost", [0, 1, 2])
+def test_centroid_task_matches_fd_of_the_mean_distance(lost: int) -> None:
+    """With sensor ``lost`` out, T1 is the mean distance of the others: its row is the FD
+    Jacobian of that mean on a plane parallel to the platform (eq. 4 is exact there)."""
+    pose = sp.make_pose(R_UPRIGHT, [0.6, 0.5, 0.6])
+    point_w, normal_w = np.array([0.5, 0.6, 0.35]), np.array([0.0, 0.0, -1.0])
+    usable = np.arange(3) != lost
+    task = CentroidDistanceTask(DistanceTask(SENSORS))
+    mean = lambda t: np.array([sensor_distances(t, SENSORS, np.array([0.0, 0.0, 1.0]), point_w,
+                                                normal_w, "ray")[usable].mean()])
+    s = sensor_distances(pose, SENSORS, np.array([0.0, 0.0, 1.0]), point_w, normal_w, "ray")
+    value = task.compute(identity_estimate(pose, s, pose, usable=usable))
+    assert value.jacobian.shape == (1, 6)
+    np.testing.assert_allclose(value.jacobian, fd_jacobian(mean, pose), atol=FD_TOL)
+    np.testing.assert_allclose(value.error, mean(pose) - 0.2)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_pose_task_compute_matches_fd_and_adds_the_feedforward_on_the_path(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    pose = sp.make_pose(R_UPRIGHT @ random_rotation(rng, 0.5), rng.uniform(0.2, 0.8, 3))
+    desired = sp.make_pose(R_UPRIGHT @ random_rotation(rng, 0.3), rng.uniform(0.2, 0.8, 3))
+    v = rng.normal(size=3) * 0.04
+    task = PoseTask(feedforward_gain=0.5)
+    hold = task.compute(identity_estimate(pose, [0.2] * 3, desired, velocity=v))
+    err = lambda t: PoseTask().error(t, desired)
+    np.testing.assert_allclose(hold.jacobian, fd_jacobian(err, pose), atol=FD_TOL)
+    np.testing.assert_allclose(hold.error, err(pose))
+    np.testing.assert_array_equal(hold.regulated, hold.error)           # no feed-forward
+    path = task.compute(identity_estimate(pose, [0.2] * 3, desired, phase="path", velocity=v))
+    np.testing.assert_array_equal(path.error, hold.error)                # e2 is logged as is
+    np.testing.assert_allclose(path.regulated, np.concatenate((hold.error[:3] - v / 0.5,
+                                                               hold.error[3:])))
+    off = PoseTask().compute(identity_estimate(pose, [0.2] * 3, desired, phase="path",
+                                               velocity=v))
+    np.testing.assert_array_equal(off.regulated, off.error)
+    assert isinstance(off, TaskValue)
+    with pytest.raises(ModelError, match="feedforward_gain"):
+        PoseTask(feedforward_gain=0.0)
