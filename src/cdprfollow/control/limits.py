@@ -10,6 +10,8 @@ and the priority between tasks.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -34,6 +36,18 @@ def saturate(velocity: ArrayLike, max_abs: float | ArrayLike) -> tuple[Array, fl
         ``(scaled velocity, scale)`` with scale in (0, 1] (1: not saturated), for logging.
     """
     v = np.asarray(velocity, dtype=np.float64)
+    if isinstance(max_abs, (float, int)) and not isinstance(max_abs, bool):
+        # a scalar bound (the controller's and the watchdog's, every tick): scale = b / peak
+        b = float(max_abs)
+        if not 0.0 < b < math.inf:
+            raise ModelError(f"saturate: max_abs must be finite and > 0, got {max_abs!r}")
+        peak = float(np.abs(v).max()) if v.size else 0.0
+        if not math.isfinite(peak):
+            _require_finite("saturate", "velocity", v)
+        if peak <= b:
+            return v.copy(), 1.0
+        scale = b / peak
+        return v * scale, scale
     bound = np.asarray(max_abs, dtype=np.float64)
     if not (np.all(bound > 0) and np.all(np.isfinite(bound))):
         raise ModelError(f"saturate: max_abs must be finite and > 0, got {max_abs!r}")

@@ -400,7 +400,10 @@ class DistanceTask(_ComputeParts):
         Raises:
             ModelError: a distance reading is not finite.
         """
-        e1 = self.error(estimate.distances)
+        s = estimate.distances
+        if s.shape != (self.n_sensors,) or not np.isfinite(s).all():
+            s = self._distances(s)  # raises the ModelError that says which
+        e1 = s - self.desired_distance
         l1: Array = self._constant
         if self.model == "full":
             try:
