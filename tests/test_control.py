@@ -20,7 +20,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cdprfollow.control import laws as control
+from cdprfollow import control
+from cdprfollow.control import batch
 from cdprfollow.model import spatial as sp
 from cdprfollow.errors import ModelError
 
@@ -360,13 +361,13 @@ def test_batch_fast_path_certifies_realistic_problems() -> None:
     rng = np.random.default_rng(9)
     (j1, e1, j2, e2), _ = stack_problems(rng, 200)
     ones = np.ones(200)
-    _, certified = control._gpm_batch_orthogonal(j1, e1, j2, e2, ones, ones,
+    _, certified = batch._gpm_batch_orthogonal(j1, e1, j2, e2, ones, ones,
                                                  control.DEFAULT_RTOL)
     assert certified.mean() >= 0.95
     # Ill-conditioned or rank-deficient J1 is never certified (its SVD would truncate).
     bad = j1.copy()
     bad[:, 2] = bad[:, 1] + 1e-9 * bad[:, 0]
-    _, certified = control._gpm_batch_orthogonal(bad, e1, j2, e2, ones, ones,
+    _, certified = batch._gpm_batch_orthogonal(bad, e1, j2, e2, ones, ones,
                                                  control.DEFAULT_RTOL)
     assert not certified.any()
 
@@ -514,3 +515,35 @@ def test_rate_limit() -> None:
         control.rate_limit(new, prev, 1.0, 0.0)
     with pytest.raises(ModelError, match="max_accel"):
         control.rate_limit(new, prev, -1.0, 0.1)
+
+
+def test_limit_step_returns_the_target_exactly_and_the_scale() -> None:
+    from cdprfollow.control.limits import limit_step
+
+    prev = np.array([0.1, -0.2, 0.3])
+    target = np.array([0.3, -0.1, 0.25])          # |Δ| ≤ 0.2: within the bound
+    out, scale = limit_step(prev, target, 0.2)
+    assert scale == 1.0 and out is not target
+    np.testing.assert_array_equal(out, target)   # not prev + (target − prev)
+    out, scale = limit_step(prev, prev + [0.4, 0.2, 0.0], 0.1)
+    assert scale == pytest.approx(0.25)
+    np.testing.assert_allclose(out, prev + [0.1, 0.05, 0.0])
+    with pytest.raises(ModelError, match="shape"):
+        limit_step(prev, target[:2], 0.1)
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.floats(-1.0, 1.0), min_size=8, max_size=8),
+       st.lists(st.floats(-1.0, 1.0), min_size=8, max_size=8), st.floats(1e-3, 1.0))
+def test_the_watchdog_shapes_with_the_same_limits(prev: list[float], target: list[float],
+                                                   bound: float) -> None:
+    """One implementation: the ROS 2 watchdog's rate limit and saturation are limits'."""
+    from cdprfollow.control.limits import limit_step
+    from cdprfollow.ros2.watchdog import CommandWatchdog, rate_limit as watchdog_rate_limit
+
+    p, t = np.array(prev), np.array(target)
+    np.testing.assert_array_equal(watchdog_rate_limit(p, t, bound), limit_step(p, t, bound)[0])
+    wd = CommandWatchdog(8, bound, 1.0, 0.1)
+    wd.output = p.copy()
+    out, _ = wd.step(t, healthy=True)
+    np.testing.assert_array_equal(out, limit_step(p, control.saturate(t, bound)[0], 0.1)[0])
