@@ -13,7 +13,7 @@ import io
 import json
 import math
 import os
-import tempfile
+import secrets
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
@@ -21,6 +21,23 @@ from typing import Any
 import numpy as np
 
 from cdprfollow.control.monitoring import FaultEvent
+
+
+def _create_temporary(path: Path) -> str:
+    """Create an empty ``.{stem}-XXXXXXXX{suffix}`` beside ``path``; return its name.
+
+    Unlike :func:`tempfile.mkstemp` (mode 0600), the file gets the ordinary permissions of
+    any file this process creates (0666 less the umask), those ``log.csv`` has.
+    """
+    for _ in range(100):
+        tmp = os.path.join(path.parent, f".{path.stem}-{secrets.token_hex(4)}{path.suffix}")
+        try:
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        except FileExistsError:
+            continue
+        os.close(fd)
+        return tmp
+    raise FileExistsError(f"no free temporary name beside {path}")
 
 
 @contextlib.contextmanager
@@ -31,8 +48,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     (matplotlib's ``savefig``) still do.
     """
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
+    tmp = _create_temporary(path)
     try:
         yield Path(tmp)
         os.replace(tmp, path)
