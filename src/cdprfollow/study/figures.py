@@ -61,8 +61,9 @@ def fig6_distance_error(log: RunLog, metrics: dict[str, Any], path_start: float,
     ax.set_ylabel("distance error $e_1$ (mm)")
     ax.set_title("Fig. 6 — distance error measured by the sensors")
     ax.legend(fontsize=8, loc="upper right")
-    lim = np.nanpercentile(np.abs(e1), 99.5)
-    ax.set_ylim(-1.15 * lim, 1.15 * lim)
+    lim = np.nanpercentile(np.abs(e1), 99.5) if np.isfinite(e1).any() else np.nan
+    if np.isfinite(lim) and lim > 0:  # no reading at all: matplotlib's default limits
+        ax.set_ylim(-1.15 * lim, 1.15 * lim)
     ax.grid(alpha=0.3)
     return _save(fig, out)
 
@@ -132,7 +133,7 @@ def side_view(log: RunLog, surface: Surface, sensor_positions: np.ndarray,
     corners = np.array([[0, -w / 2, 0], [0, w / 2, 0], [0, w / 2, -h], [0, -w / 2, -h],
                         [0, -w / 2, 0]])
     sampled = np.nonzero(np.isfinite(data[:, idx["strue_1"]]))[0]
-    for ti in np.arange(0.0, t[-1] + 1e-9, every):
+    for ti in np.arange(0.0, t[-1] + 1e-9, every) if sampled.size else ():
         k = int(sampled[np.argmin(np.abs(t[sampled] - ti))])
         q = [data[k, idx[f"true_q{c}"]] for c in "wxyz"]
         pose = spatial.make_pose(spatial.rotation_from_quaternion(q),
