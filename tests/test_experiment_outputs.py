@@ -73,6 +73,12 @@ def test_run_writes_log_metrics_figures_report(tmp_path: Path) -> None:
     assert np.all(np.diff(log["t"]) > 0)
     html = (out / "report.html").read_text()
     assert "data:image/png;base64," in html and "this run" in html
+    # the final files (written atomically through a temporary file) have the ordinary
+    # permissions of a file this process creates, those of log.csv (not mkstemp's 0600)
+    mode = (out / "log.csv").stat().st_mode & 0o777
+    for name in ("metrics.json", "scenario.json", "events.csv", "report.md", "report.html",
+                 "fig6_distance_error.png"):
+        assert (out / name).stat().st_mode & 0o777 == mode, name
     # a second run into the same directory is refused, then allowed with --force
     assert main(["run", "acrobot", "--out", str(out), "--set", SHORT[0]]) == 2
     assert main(["run", "acrobot", "--out", str(out), "--no-figures", "--force",
@@ -113,3 +119,93 @@ def test_same_seed_same_run() -> None:
     b = run_experiment(load_scenario("acrobot", SHORT)).metrics
     for key in ("final_distance_error_mm", "vision_position_error_mm", "tension_min_n"):
         assert a[key] == b[key]
+
+
+def test_atomic_writes_follow_the_umask(tmp_path: Path) -> None:
+    import os
+
+    from cdprfollow.study.files import write_json_atomic
+
+    old = os.umask(0o027)
+    try:
+        write_json_atomic(tmp_path / "m.json", {"a": 1})
+        (tmp_path / "plain.txt").write_text("x")
+    finally:
+        os.umask(old)
+    assert (tmp_path / "m.json").stat().st_mode & 0o777 == 0o640
+    assert (tmp_path / "plain.txt").stat().st_mode & 0o777 == 0o640
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+
+
+def test_speed_is_information_not_an_outcome_check(tmp_path: Path) -> None:
+    """A slow machine must not fail a correct run: no check reads the wall time; the
+    real-time factor is in the report and metrics.json, as information."""
+    from cdprfollow.study.report import outcome_checks, write_report
+
+    m = run_experiment(load_scenario("acrobot", SHORT)).metrics
+    assert "real_time_factor" in m and "speed" not in m["checks"]
+    slow = dict(m, real_time_factor=1e-3, wall_time_s=1e4)
+    assert [c.passed for c in outcome_checks(slow, 3.4)] == \
+        [c.passed for c in outcome_checks(m, 3.4)]
+    md, _ = write_report(tmp_path, "acrobot", slow, 3.4)
+    text = md.read_text()
+    assert "real-time factor 0×; information, not an outcome check" in text
+    assert "| speed |" not in text and "wall time ≤" not in text
+
+
+def test_run_check_exits_1_when_an_outcome_check_fails(tmp_path: Path, capsys) -> None:
+    """A short run whose path never arrives fails "completed": exit 0 without --check, 1 with
+    it, after writing everything; metrics.json's "passed" is false either way."""
+    args = ["run", "acrobot", "--no-figures", "--set", SHORT[0], "--set", SHORT[1]]
+    assert main([*args, "--out", str(tmp_path / "a")]) == 0
+    assert main([*args, "--out", str(tmp_path / "b"), "--check"]) == 1
+    err = capsys.readouterr().err
+    assert "outcome checks failed (" in err and "completed" in err and "--check" in err
+    for run in ("a", "b"):
+        m = json.loads((tmp_path / run / "metrics.json").read_text())
+        assert m["passed"] is False and m["checks"]["completed"] is False
+        assert (tmp_path / run / "log.csv").stat().st_size > 0
+        assert (tmp_path / run / "events.csv").exists()
+
+
+def test_run_check_exits_0_when_every_outcome_check_holds(tmp_path: Path) -> None:
+    assert main(["run", "acrobot", "--no-figures", "--check", "--out", str(tmp_path)]) == 0
+    m = json.loads((tmp_path / "metrics.json").read_text())
+    assert m["passed"] is True and all(m["checks"].values()) and m["unavailable"] == {}
+
+
+def test_run_help_describes_check(capsys) -> None:
+    with pytest.raises(SystemExit):
+        main(["run", "--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert "--check exit with status 1 when an outcome check fails" in out
+    assert "1 with --check when an outcome check failed" in out
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+@pytest.mark.parametrize("override, lost", [
+    ("initial.position=[0.6,0.37,-0.5]", "sensors 1, 2, 3"),   # below the floor
+    ("initial.rpy_deg=[179,0,0]", "sensors 1, 2, 3"),           # the beams point up
+    ("sensors.positions=[[0.0,-5.0,0.0],[4.0,2.5,0.0],[-4.0,2.5,0.0]]", "sensor 3"),
+])
+def test_a_true_beam_off_the_surface_gives_null_metrics_and_failed_checks(
+        tmp_path: Path, capsys, override: str, lost: str) -> None:
+    """The sensing floor cannot be computed when a true beam meets no surface at the final
+    pose: the run still ends with a metrics.json whose floors are null with a reason, the
+    checks that need them fail, and no traceback or numpy warning reaches the user."""
+    out = tmp_path / "run"
+    assert main(["run", "acrobot", "--no-figures", "--out", str(out), "--set", override]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["distance_floor_mm"] is None and m["orientation_floor_deg"] is None
+    assert m["unavailable"]["distance_floor_mm"].startswith("the true beam")
+    assert lost in m["unavailable"]["distance_floor_mm"]
+    assert all("\n" not in why for why in m["unavailable"].values())
+    assert m["checks"]["distance error vs sensing floor"] is False
+    assert m["checks"]["orientation vs sensing floor"] is False
+    assert m["checks"]["reconvergence after the crease"] is False
+    assert m["passed"] is False
+    captured = capsys.readouterr()
+    assert "Traceback" not in captured.err and "Warning" not in captured.err
+    assert "not computed: distance_floor_mm: the true beam" in captured.out
+    assert main(["run", "acrobot", "--no-figures", "--out", str(out), "--force", "--check",
+                 "--set", override]) == 1

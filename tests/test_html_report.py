@@ -76,3 +76,14 @@ def test_report_screenshot_in_headless_chromium(report, tmp_path) -> None:
     assert dark[:, :WIDTH // 2].any() and dark[:, WIDTH // 2:].any()
     colour = pixels.max(axis=2) - pixels.min(axis=2)
     assert (colour > 80).mean() > 0.001
+
+
+def test_report_gives_speed_as_information_and_no_speed_check(report) -> None:
+    """The real-time factor is in the lead line, marked as information; the outcome-check
+    table has no wall-time row (a busy machine must not fail a correct run)."""
+    page = report.read_text(encoding="utf-8")
+    lead = re.search(r"<p class=lead>(.*?)</p>", page, re.S).group(1)
+    assert "real-time factor" in lead and "information, not an outcome check" in lead
+    checks = page.split("<h2>Outcome checks</h2>", 1)[1].split("</table>", 1)[0]
+    assert "<td>speed</td>" not in checks and "wall time" not in checks
+    assert "<td>completed</td>" in checks

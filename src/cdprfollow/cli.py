@@ -19,6 +19,8 @@ from pathlib import Path
 from cdprfollow import __version__
 from cdprfollow.errors import CdprFollowError, RunInterrupted
 
+EXIT_CHECK_FAILED = 1
+"""``run --check``: the run finished and wrote everything, but an outcome check failed."""
 EXIT_USAGE = 2
 
 
@@ -52,7 +54,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if live is not None:
             live.close()
     m = result.metrics
-    print(f"done in {m['wall_time_s']:.2f} s ({m['real_time_factor']:.0f}× real time)")
+    print(f"done in {m['wall_time_s']:.2f} s ({m['real_time_factor']:.0f}× real time; "
+          f"information, not a check)")
     print(f"  settling time        {m['settling_time_s']:.2f} s   (paper 3.4 s)")
     print(f"  final distance error {m['final_distance_error_mm']:+.2f} mm "
           f"(floor {m['distance_floor_mm']:.2f} mm; paper 3 mm)")
@@ -82,6 +85,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print("  checks failed: " + ", ".join(c.name for c in failed))
     else:
         print("  all outcome checks pass")
+    for name, why in (m.get("unavailable") or {}).items():
+        print(f"  not computed: {name}: {why}")
     if not args.no_figures:
         print(f"report: {out / 'report.html'}  (also {out / 'report.md'})")
     else:
@@ -93,6 +98,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         from cdprfollow.viz.video import render_run
 
         print(f"video: {render_run(result, video)}")
+    if args.check and not m["passed"]:
+        print(f"cdpr-follow: outcome checks failed ({', '.join(c.name for c in failed)}); "
+              f"exit status {EXIT_CHECK_FAILED} (--check)", file=sys.stderr)
+        return EXIT_CHECK_FAILED
     return 0
 
 
@@ -249,7 +258,11 @@ def build_parser() -> argparse.ArgumentParser:
                                      "metrics.json, figures (PNG), report.html/.md and, with "
                                      "the foxglove extra, run.mcap. Faults to rehearse go in "
                                      "the scenario, e.g. --set 'faults=[{kind=\"no_echo\","
-                                     "sensor=2,start=12,duration=3}]' (docs/faults.md).")
+                                     "sensor=2,start=12,duration=3}]' (docs/faults.md). "
+                                     "Exit status: 0 when the run finished (whatever its "
+                                     "outcome checks, unless --check), 1 with --check when an "
+                                     "outcome check failed, 2 for a bad scenario or option, "
+                                     "128 + N when stopped by signal N.")
     run.add_argument("scenario", nargs="?", default="acrobot",
                      help="built-in scenario name or path to a TOML file (default: acrobot)")
     run.add_argument("--out", required=True, metavar="DIR", help="output directory")
@@ -261,6 +274,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="overwrite an output directory that already holds a run")
     run.add_argument("--no-figures", action="store_true",
                      help="skip the figures and the report (log and metrics only)")
+    run.add_argument("--check", action="store_true",
+                     help="exit with status 1 when an outcome check fails (after writing "
+                          "every file; metrics.json's \"passed\" says the same), so that "
+                          "scripts can gate on the run; the wall time is not a check")
     run.add_argument("--video", nargs="?", const="run.gif", default=None, metavar="FILE",
                      help="render the run with MuJoCo's offscreen renderer (EGL or OSMesa "
                           "without a screen) to FILE in the output directory, .gif or .mp4 "

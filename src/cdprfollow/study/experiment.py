@@ -35,7 +35,7 @@ from cdprfollow.study.log import RunLog
 from cdprfollow.study.metrics import MetricSettings, compute_metrics
 from cdprfollow.control.monitoring import MonitorConfig
 from cdprfollow.sim.plants import ElasticPlant, KinematicPlant, Plant
-from cdprfollow.study.report import outcome_checks, write_report
+from cdprfollow.study.report import all_passed, outcome_checks, write_report
 from cdprfollow.study.scenario import Scenario
 from cdprfollow.sim.sensors.camera import CameraSpec, StatisticalCamera, TagSpec, look_at
 from cdprfollow.sim.sensors.distance import DistanceSensorArray, DistanceSensorSpec
@@ -47,8 +47,9 @@ LEVEL = np.diag([1.0, -1.0, -1.0])
 """ʷR_p of a level platform (z_p down, docs/design.md §1)."""
 
 REAL_TIME_TARGETS = {"kinematic": 50.0, "elastic": 50.0, "mujoco": 20.0}
-"""Real-time factor each plant must reach (the outcome check "speed"): the MuJoCo plant runs
-its physics at ≥ 1 kHz, i.e. 100 dynamic steps per 0.1 s control tick."""
+"""Real-time factor each plant aims at (reported, not an outcome check; ``make bench``
+measures speed): the MuJoCo plant runs its physics at ≥ 1 kHz, i.e. 100 dynamic steps per
+0.1 s control tick."""
 
 RENDERED_CAMERA_TARGET = 1.0
 """Real-time factor a run with ``camera.model = "rendered"`` must reach: rendering and
@@ -56,7 +57,7 @@ detecting every 30 fps frame must keep up with the camera (real time), not 50×.
 
 
 def real_time_target(s: Scenario) -> float:
-    """The real-time factor the run's "speed" check asks of this scenario."""
+    """The real-time factor this scenario aims at (information in ``metrics.json``)."""
     if s.camera.model == "rendered":
         return RENDERED_CAMERA_TARGET
     return REAL_TIME_TARGETS[s.plant.model]
@@ -368,7 +369,9 @@ def run_metrics(exp: Experiment, log: RunLog, simulated_time: float,
     metrics.update(extra or {})
     metrics["accuracy_ratio_gated"] = is_default_run(s)
     metrics.update(dynamics_metrics(log, w.plant, s.trajectory.start_time))
-    metrics["checks"] = {c.name: c.passed for c in outcome_checks(metrics, s.task.settling_time)}
+    checks = outcome_checks(metrics, s.task.settling_time)
+    metrics["checks"] = {c.name: c.passed for c in checks}
+    metrics["passed"] = all_passed(checks)
     return metrics
 
 
@@ -421,6 +424,7 @@ def _write_interrupted(out_dir: Path, s: Scenario, log: RunLog,
     """What an interrupted run leaves: its events and a metrics.json that says so."""
     t = log["t"]
     metrics = {"scenario": s.name, "seed": s.simulation.seed, "interrupted": True,
+               "passed": False,
                "signal": exc.signal_name, "ticks": int(t.size),
                "simulated_time_s": float(t[-1]) if t.size else 0.0,
                "fault_events": len(controller.events)}

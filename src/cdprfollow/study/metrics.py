@@ -27,10 +27,16 @@ Definitions (every "final" value is the mean over the last ``final_window`` seco
   orientation and distance errors of a platform that holds every *measured* distance exactly
   at s* with no noise, given this run's calibration offsets, on the true surface at the final
   position: what sensing alone imposes, not the controller's fault.
+
+A metric that cannot be computed (a true beam that meets no surface at the final pose, a run
+without a single controlled tick, …) is NaN — ``null`` in ``metrics.json`` — and
+``unavailable`` maps its name to the reason, in one line; the outcome checks that need it
+fail. Computing the metrics never raises on a finished run's log.
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -76,9 +82,14 @@ def sensing_floor(sensors: DistanceSensorArray, surface: Surface, pose: np.ndarr
     squares for more than three), with no noise.
 
     Returns:
-        (|distance error| (m), orientation error (rad), the pose found).
+        (|distance error| (m), orientation error (rad), the pose found); NaN errors (and
+        ``pose`` itself) when a true beam meets no surface at ``pose`` or the solution is not
+        finite (:func:`floor_unavailable` says why).
     """
     offsets = sensors.calibration_offsets
+    nan = float("nan")
+    if floor_unavailable(sensors, surface, pose) is not None:
+        return nan, nan, pose
 
     def at(x: np.ndarray) -> np.ndarray:
         p = pose.copy()
@@ -89,16 +100,46 @@ def sensing_floor(sensors: DistanceSensorArray, surface: Surface, pose: np.ndarr
     def residual(x: np.ndarray) -> np.ndarray:
         return sensors.true_distances(at(x), surface) + offsets - desired_distance
 
-    sol = least_squares(residual, np.zeros(3), x_scale=[0.01, 0.01, 0.01], xtol=1e-12,
-                        ftol=1e-12, gtol=1e-12)
+    def finite_residual(x: np.ndarray) -> np.ndarray:
+        r = residual(x)  # a step that takes a beam off the surface: a large, finite residual
+        return np.where(np.isfinite(r), r, 1e3)
+
+    try:
+        sol = least_squares(finite_residual, np.zeros(3), x_scale=[0.01, 0.01, 0.01],
+                            xtol=1e-12, ftol=1e-12, gtol=1e-12)
+    except ValueError:  # scipy: residuals or Jacobian not finite
+        return nan, nan, pose
     p = at(sol.x)
-    d = float(np.mean(sensors.true_distances(p, surface)) - desired_distance)
-    return abs(d), _tilt(p, surface), p
+    true = sensors.true_distances(p, surface)
+    if not np.all(np.isfinite(true)) or not np.all(np.isfinite(p)):
+        return nan, nan, pose
+    d = float(np.mean(true) - desired_distance)
+    tilt = float(_tilt(p, surface))
+    return abs(d), (tilt if np.isfinite(tilt) else nan), p
+
+
+def floor_unavailable(sensors: DistanceSensorArray, surface: Surface,
+                      pose: np.ndarray) -> str | None:
+    """Why the sensing floor cannot be computed at ``pose`` (one line), or None if it can."""
+    if not np.all(np.isfinite(pose)):
+        return "the final true pose is not finite (the run diverged)"
+    with np.errstate(all="ignore"):
+        true = sensors.true_distances(pose, surface)
+    missing = [i + 1 for i in np.nonzero(~np.isfinite(true))[0]]
+    if missing:
+        which = ", ".join(str(i) for i in missing)
+        many = len(missing) > 1
+        return (f"the true beam{'s' if many else ''} of sensor{'s' if many else ''} {which} "
+                f"meet{'' if many else 's'} no surface at the final pose")
+    return None
 
 
 def _final(values: np.ndarray, t: np.ndarray, window: float) -> Any:
+    """Mean over the last ``window`` s, ignoring NaN; NaN (no warning) if nothing is finite."""
     sel = t >= t[-1] - window + 1e-12
-    return np.nanmean(values[sel], axis=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # "Mean of empty slice": NaN is meant
+        return np.nanmean(values[sel], axis=0)
 
 
 def compute_metrics(log: RunLog, sensors: DistanceSensorArray, surface: Surface,
@@ -112,9 +153,31 @@ def compute_metrics(log: RunLog, sensors: DistanceSensorArray, surface: Surface,
         settings: metric parameters.
 
     Returns:
-        A JSON-serialisable dict.
+        A JSON-serialisable dict; ``unavailable`` names the metrics that could not be
+        computed, with the reason.
     """
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        # NaN is how a missing value is carried here (all-NaN windows, no reading): numpy's
+        # warnings about it are not news, the ``unavailable`` reasons are
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return _compute_metrics(log, sensors, surface, settings)
+
+
+CHECKED = ("settling_time_s", "final_distance_error_mm", "distance_floor_mm",
+           "final_orientation_error_deg", "orientation_floor_deg", "reconvergence_time_s",
+           "vision_position_error_mm", "accuracy_ratio")
+"""Metrics the outcome checks need: a NaN among them always gets a reason."""
+
+
+def _nanmax(a: np.ndarray) -> float:
+    return float(np.nanmax(a)) if a.size else float("nan")
+
+
+def _compute_metrics(log: RunLog, sensors: DistanceSensorArray, surface: Surface,
+                     settings: MetricSettings) -> dict[str, Any]:
     t = log["t"]
+    if t.size == 0:
+        return {"completed": False, "unavailable": {"all": "the log holds no tick"}}
     phase = log["phase"]
     e1 = log["e1"]
     e1max = np.fmax.reduce(np.abs(e1), axis=1) if e1.size else np.array([])  # NaN: all NaN
@@ -122,6 +185,7 @@ def compute_metrics(log: RunLog, sensors: DistanceSensorArray, surface: Surface,
     tilt = log["tilt"]
     active = np.isfinite(e1max)
     out: dict[str, Any] = {}
+    why: dict[str, str] = {}
 
     # settling on the first plane
     settling = float("nan")
@@ -146,6 +210,10 @@ def compute_metrics(log: RunLog, sensors: DistanceSensorArray, surface: Surface,
         spatial.rotation_from_quaternion([final_pose[idx[f"true_q{k}"]] for k in "wxyz"]),
         [final_pose[idx[f"true_{k}"]] for k in "xyz"])
     floor_d, floor_o, _ = sensing_floor(sensors, surface, pose, settings.desired_distance)
+    if not (np.isfinite(floor_d) and np.isfinite(floor_o)):
+        reason = floor_unavailable(sensors, surface, pose) or \
+            "no pose holds every measured distance at s* near the final pose"
+        why["distance_floor_mm"] = why["orientation_floor_deg"] = reason
     out["distance_floor_mm"] = floor_d * 1e3
     out["orientation_floor_deg"] = float(np.degrees(floor_o))
     out["final_distance_error_mm"] = float(_final(dist_err, t, settings.final_window) * 1e3)
@@ -161,14 +229,21 @@ def compute_metrics(log: RunLog, sensors: DistanceSensorArray, surface: Surface,
     out["camera_final_position_mm"] = [float(v) for v in vis_f * 1e3]
     out["true_final_position_mm"] = [float(v) for v in gt_f * 1e3]
     fde = abs(out["final_distance_error_mm"])
-    out["accuracy_ratio"] = float(out["vision_position_error_mm"] / fde) if fde > 0 else float("inf")
+    out["accuracy_ratio"] = (float(out["vision_position_error_mm"] / fde) if fde > 0
+                             else float("inf") if fde == 0 else float("nan"))
 
     # the crease: transient and reconvergence
     after = (t > t_settled) if np.isfinite(t_settled) else np.zeros_like(t, dtype=bool)
     out["max_transient_mm"] = float(np.nanmax(e1max[after]) * 1e3) if after.any() else float("nan")
     band = floor_d + settings.reconvergence_band
-    off = after & (np.abs(dist_err) > band)
-    if off.any():
+    off = after & ~(np.abs(dist_err) <= band)  # NaN (no true distance) counts as off
+    if not np.isfinite(band):
+        out["crease_time_s"] = float("nan")
+        out["reconvergence_time_s"] = float("nan")
+        out["reconverged"] = False
+        why["reconvergence_time_s"] = ("its band is the distance floor + 1 mm, and the floor "
+                                       "is unavailable")
+    elif off.any():
         first = int(np.argmax(off))
         last = int(np.nonzero(off)[0][-1])
         out["crease_time_s"] = float(t[first])
@@ -189,10 +264,24 @@ def compute_metrics(log: RunLog, sensors: DistanceSensorArray, surface: Surface,
     finite = np.isfinite(tensions)
     out["tension_min_n"] = float(np.min(tensions[finite])) if finite.any() else float("nan")
     out["tension_max_n"] = float(np.max(tensions[finite])) if finite.any() else float("nan")
-    out["max_incompatibility_mm_s"] = float(np.nanmax(log["incompat"]) * 1e3)
-    out["min_saturation_scale"] = float(np.nanmin(log["saturation"]))
+    out["max_incompatibility_mm_s"] = _nanmax(log["incompat"]) * 1e3
+    out["min_saturation_scale"] = -_nanmax(-log["saturation"])
     diverged = not np.all(np.isfinite(log["true_x"]))
     out["completed"] = bool(np.any(phase == PHASES["arrived"]) and not diverged
                             and out["reconverged"])
     out["camera_final_z_mm"] = float(vis_f[2] * 1e3)
+    generic = {
+        "settling_time_s": "no controlled tick before the path starts",
+        "final_distance_error_mm": "no true distance in the final window (a true beam meets "
+                                   "no surface)",
+        "final_orientation_error_deg": "no true surface normal below the platform in the "
+                                       "final window",
+        "vision_position_error_mm": "the camera saw the platform or the target in no tick of "
+                                    "the final window",
+        "accuracy_ratio": "its vision or distance error is unavailable",
+    }
+    for name in CHECKED:
+        if not np.isfinite(out[name]) and name not in why:
+            why[name] = generic.get(name, "not finite")
+    out["unavailable"] = why
     return out

@@ -59,13 +59,27 @@ def outcome_checks(m: dict[str, Any], designed_settling: float) -> list[Check]:
         checks.insert(6, Check("accuracy ratio", "vision error / distance error ≥ 15 "
                                "(paper: > 15; gated on the default run only)",
                                ok(m["accuracy_ratio"]) and m["accuracy_ratio"] >= 15.0))
-    if "real_time_factor" in m:
-        # 50× for the quasi-static plants; a run may set its own target (the MuJoCo plant's
-        # 1 kHz physics: 20×)
-        target = float(m.get("real_time_factor_target", 50.0))
-        checks.append(Check("speed", f"wall time ≤ 1/{target:g} of simulated time",
-                            m["real_time_factor"] >= target))
+    # No check on the wall time: it measures the machine, not the run (a busy laptop would
+    # fail a correct run). The real-time factor is reported as information; speed is what
+    # ``make bench`` measures, against references.
     return checks
+
+
+def all_passed(checks: list[Check]) -> bool:
+    """Whether every outcome check holds (``metrics.json``'s ``passed``)."""
+    return all(c.passed for c in checks)
+
+
+def speed_line(m: dict[str, Any]) -> str:
+    """The run's simulated time, wall time and real-time factor: information, not a check."""
+    def num(key: str) -> float:
+        v = m.get(key)
+        return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) \
+            else float("nan")
+
+    return (f"{num('simulated_time_s'):.1f} s simulated in {num('wall_time_s'):.2f} s of wall "
+            f"time (real-time factor {num('real_time_factor'):.0f}×; information, not an "
+            f"outcome check: it depends on the machine's load; make bench measures speed)")
 
 
 def _fmt(x: Any, nd: int = 2) -> str:
@@ -136,9 +150,7 @@ def write_report(out_dir: Path, scenario_name: str, metrics: dict[str, Any],
     rows = comparison_rows(metrics)
     checks = outcome_checks(metrics, designed_settling)
     md = [f"# cdpr-follow run: {scenario_name}", "",
-          f"Seed {metrics.get('seed', '?')}, {metrics.get('simulated_time_s', float('nan')):.1f} s "
-          f"simulated in {metrics.get('wall_time_s', float('nan')):.2f} s of wall time "
-          f"(real-time factor {metrics.get('real_time_factor', float('nan')):.0f}×).", "",
+          f"Seed {metrics.get('seed', '?')}, {speed_line(metrics)}.", "",
           "## This run next to the paper", "",
           "| quantity | this run | paper | note |", "|---|---|---|---|"]
     md += [f"| {_md_cell(a)} | {_md_cell(b)} | {_md_cell(c)} | {_md_cell(d)} |"
@@ -146,6 +158,10 @@ def write_report(out_dir: Path, scenario_name: str, metrics: dict[str, Any],
     md += ["", "## Outcome checks", "", "| check | rule | result |", "|---|---|---|"]
     md += [f"| {c.name} | {_md_cell(c.rule)} | {'pass' if c.passed else '**FAIL**'} |"
            for c in checks]
+    unavailable = metrics.get("unavailable") or {}
+    if unavailable:
+        md += ["", "Not computed (its checks fail): "
+               + "; ".join(f"`{k}`: {v}" for k, v in unavailable.items()) + "."]
     if notes:
         md += ["", "## Notes", ""] + [f"- {n}" for n in notes]
     md += ["", "## Figures", ""]
@@ -178,6 +194,10 @@ def write_report(out_dir: Path, scenario_name: str, metrics: dict[str, Any],
         "<table><thead><tr><th>check</th><th>rule</th><th>result</th></tr></thead>"
         f"<tbody>{check_rows}</tbody></table>",
     ]
+    if unavailable:
+        body.append("<p>Not computed (its checks fail): " + "; ".join(
+            f"<code>{html.escape(k)}</code>: {html.escape(v)}" for k, v in unavailable.items())
+            + ".</p>")
     if notes:
         body.append("<h2>Notes</h2><ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in notes)
                     + "</ul>")
