@@ -175,16 +175,12 @@ def test_command_does_not_depend_on_the_true_state(twin_runs) -> None:
     velocities at every tick; a controller that read the plant's pose, the true robot, the
     surface or any other truth would differ."""
     a, b, rec, replay, log_a, log_b = twin_runs
-    # the twin's truth really differs: geometry, surface, and so the motion
+    # the twin's truth differs from the first tick: geometry, surface, start pose
     assert np.abs(a.world.plant.robot.exit_points - b.world.plant.robot.exit_points).max() \
         > 1e-3
     assert abs(a.world.surface.height(np.array([0.6]), np.array([0.6]))[0]
                - b.world.surface.height(np.array([0.6]), np.array([0.6]))[0]) > 1e-3
-    true_a = np.column_stack([log_a["true_x"], log_a["true_y"], log_a["true_z"]])
-    true_b = np.column_stack([log_b["true_x"], log_b["true_y"], log_b["true_z"]])
-    assert np.linalg.norm(true_a - true_b, axis=1).min() > 5e-3
-    moving = np.array([np.abs(u).max() for u in rec.commands])
-    assert (moving > 1e-3).sum() > 50  # the platform moves for most of the run
+    assert abs(log_a["true_x"][0] - log_b["true_x"][0]) > 0.02
     assert len(replay.commands) == len(rec.commands)
     # identical up to round-off: numpy's vectorised kernels may take alignment-dependent
     # paths (a last-bit difference), while any use of the true state shows at ≥ 1e-9
@@ -193,6 +189,12 @@ def test_command_does_not_depend_on_the_true_state(twin_runs) -> None:
             ub, ua, rtol=1e-12, atol=1e-15,
             err_msg=f"tick {k} (t = {k * a.rates.control_period:.1f} s): same measurements, "
                     f"other truth, other command: the controller reads the true state")
+    # and the same commands moved the two platforms differently (other robot, other start)
+    moving = np.array([np.abs(u).max() for u in rec.commands])
+    assert (moving > 1e-3).sum() > 50  # the platform moves for most of the run
+    true_a = np.column_stack([log_a["true_x"], log_a["true_y"], log_a["true_z"]])
+    true_b = np.column_stack([log_b["true_x"], log_b["true_y"], log_b["true_z"]])
+    assert np.linalg.norm(true_a - true_b, axis=1).min() > 5e-3
 
 
 def _perturbed(measurements: list[Measurements], t0: float, **change: Any) -> list[Measurements]:
