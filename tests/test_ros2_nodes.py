@@ -131,6 +131,13 @@ class Bench:
         while time.monotonic() < end:
             self.executor.spin_once(timeout_sec=0.01)
 
+    def spin_until(self, done, timeout: float) -> bool:
+        """Spin until ``done()`` holds (True) or ``timeout`` s have passed (False)."""
+        end = time.monotonic() + timeout
+        while not done() and time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.01)
+        return done()
+
     def start_moving(self) -> None:
         self.spin(1.0)  # discovery
         assert self.node.trigger_activate() == TransitionCallbackReturn.SUCCESS
@@ -246,7 +253,11 @@ def test_sim_node_publishes_the_robot(context, scenario) -> None:
 
 def test_sigterm_ramps_the_command_to_zero_before_exiting(scenario, domain) -> None:
     """The controller in its own process, moving; SIGTERM: the last commands it publishes
-    ramp to zero within the acceleration limit, and it exits with status 0."""
+    ramp to zero within the acceleration limit, and it exits with status 0.
+
+    The node waits until its subscribers acknowledged the ramp before it exits (reliable
+    QoS), so the zero command is in this reader's queue when the process is gone: taking it
+    needs no fixed wait, only spinning until the queue is drained."""
     import signal
 
     proc = subprocess.Popen(
@@ -267,7 +278,8 @@ def test_sigterm_ramps_the_command_to_zero_before_exiting(scenario, domain) -> N
         t_stop = time.monotonic()
         while proc.poll() is None and time.monotonic() < t_stop + 15.0:
             bench.spin(0.1)
-        bench.spin(0.5)
+        # the zero was acknowledged before the exit: it is queued here, take it
+        bench.spin_until(lambda: bench.commands and not np.any(bench.commands[-1][1]), 5.0)
     finally:
         bench.close()
         rclpy.try_shutdown(context=ctx)

@@ -5,7 +5,9 @@
   else creates the subscriptions and publishers;
 * *inactive* → **activate**: starts the controller's clock (t = 0) and the control timer;
 * **deactivate** / **shutdown**: ramps the cable velocities to zero within the acceleration
-  limit and publishes zero.
+  limit and publishes zero, then waits (at most :data:`ACK_TIMEOUT`) until every subscriber
+  of the command topic has acknowledged it, so that a process exiting on SIGTERM does not
+  drop the last command.
 
 Nothing is published on the command topic outside the *active* state, except that ramp.
 """
@@ -18,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.duration import Duration
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState, Range
 from std_msgs.msg import Float64MultiArray, String
@@ -28,6 +31,9 @@ from cdprfollow.ros2.params import (CONTROLLER_PARAMETERS, TAG_NAMES, ParameterE
                                     controller_defaults, validate_controller)
 
 NODE_NAME = "cdpr_follow_controller"
+
+ACK_TIMEOUT = 2.0
+"""How long a stop waits for the subscribers to acknowledge the ramp to zero (s)."""
 
 
 class ControllerNode(LifecycleNode):
@@ -132,6 +138,12 @@ class ControllerNode(LifecycleNode):
             if k:
                 time.sleep(period)
             self._publish_command(cmd)
+        # publish() only queues the message: wait until every subscriber has acknowledged
+        # the ramp (reliable QoS) before going on, so that a process that exits right after
+        # (SIGTERM) does not take the zero command down with it
+        if not self._command_pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT)):
+            self.get_logger().warning(f"{why}: the zero command was not acknowledged by every "
+                                      f"subscriber within {ACK_TIMEOUT:g} s")
         self.get_logger().info(f"{why}: cable velocities at zero")
         self._write_latency_report()
 
