@@ -11,12 +11,29 @@ import contextlib
 import json
 import math
 import os
-import tempfile
+import secrets
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+
+def _create_temporary(folder: Path, path: Path) -> str:
+    """Create an empty ``.{stem}-XXXXXXXX{suffix}`` in ``folder``; return its name.
+
+    Unlike :func:`tempfile.mkstemp` (mode 0600), the file gets the ordinary permissions of
+    any file this process creates (0666 less the umask), those ``log.csv`` has.
+    """
+    for _ in range(100):
+        tmp = os.path.join(folder, f".{path.stem}-{secrets.token_hex(4)}{path.suffix}")
+        try:
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        except FileExistsError:
+            continue
+        os.close(fd)
+        return tmp
+    raise FileExistsError(f"no free temporary name in {folder}")
 
 
 STAGING_NAME = ".staging"
@@ -36,8 +53,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     path = Path(path)
     staging = path.parent / STAGING_NAME
     folder = staging if staging.is_dir() else path.parent
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=path.suffix, dir=folder)
-    os.close(fd)
+    tmp = _create_temporary(folder, path)
     try:
         yield Path(tmp)
         os.replace(tmp, path)
