@@ -138,18 +138,12 @@ def test_every_folder_is_a_layer() -> None:
     assert folders <= set(LAYERS), f"folders without a layer: {folders - set(LAYERS)}"
 
 
-# Being removed by the restructure; this set must end empty.
-_PENDING = {
-}
-_PENDING_CYCLES: list[list[str]] = []
-
-
 def test_no_import_goes_up_the_layers() -> None:
-    assert sorted(set(layer_violations()) - _PENDING) == []
+    assert layer_violations() == []
 
 
 def test_no_import_cycles() -> None:
-    assert [c for c in import_cycles() if c not in _PENDING_CYCLES] == []
+    assert import_cycles() == []
 
 
 def test_model_imports_only_itself() -> None:

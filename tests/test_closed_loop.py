@@ -30,7 +30,7 @@ from cdprfollow.control.controller import Measurements
 from cdprfollow.study.build import build_experiment
 from cdprfollow.study.experiment import run_experiment
 from cdprfollow.study.scenario import Scenario, load_scenario
-from cdprfollow.sim.world import simulate
+from cdprfollow.study.experiment import simulate
 
 K_SIGMA = 4.0
 """How many σ of the window-averaged noise a run may stand off its sensing floors."""
