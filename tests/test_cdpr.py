@@ -485,30 +485,3 @@ def test_cables_too_long_to_hold_the_platform_raise(robot: Cdpr) -> None:
     lengths, _ = robot.inverse_kinematics(pose)
     with pytest.raises(ConvergenceError, match="slack"):
         robot.elastic_equilibrium(3.0 * lengths, pose)
-
-
-# ----------------------------------------------------------------------------- variants
-
-
-def test_with_errors_draws_the_stated_statistics(robot: Cdpr) -> None:
-    rng = np.random.default_rng(17)
-    copies = [robot.with_errors(rng, 2e-3, 1e-3, 0.05) for _ in range(200)]
-    d_exit = np.stack([c.exit_points - robot.exit_points for c in copies]).ravel()
-    d_anchor = np.stack([c.anchors - robot.anchors for c in copies]).ravel()
-    ratio = np.stack([c.stiffness / robot.stiffness for c in copies]).ravel()
-    # Sample std of n normal draws: relative standard error 1/√(2n); accept 5 of them.
-    for sample, sigma in ((d_exit, 2e-3), (d_anchor, 1e-3), (ratio, 0.05)):
-        rel = 5.0 / np.sqrt(2 * sample.size)
-        assert abs(sample.std() / sigma - 1.0) < rel
-    assert abs(ratio.mean() - 1.0) < 5 * 0.05 / np.sqrt(ratio.size)  # mean-one factor
-    assert np.all(ratio > 0.0)
-    c = copies[0]
-    assert c.mass == robot.mass and np.array_equal(c.center_of_mass, robot.center_of_mass)
-    assert robot.with_errors(np.random.default_rng(0), 0.0, 0.0, 0.0) == robot
-    assert robot.with_errors(np.random.default_rng(1), 1e-3, 1e-3, 0.1) == robot.with_errors(
-        np.random.default_rng(1), 1e-3, 1e-3, 0.1
-    )
-    with pytest.raises(ModelError, match="exit_point_std"):
-        robot.with_errors(rng, -1.0, 0.0, 0.0)
-    with pytest.raises(ModelError, match="rng"):
-        robot.with_errors(0, 0.0, 0.0, 0.0)  # type: ignore[arg-type]

@@ -18,6 +18,7 @@ from cdprfollow.study.experiment import (  # noqa: E402
     nominal_robot,
     run_experiment,
 )
+from cdprfollow.sim.perturb import perturbed_robot  # noqa: E402
 from cdprfollow.sim.plants import ElasticPlant  # noqa: E402
 from cdprfollow.sim.plants.mujoco import MujocoPlant  # noqa: E402
 from cdprfollow.study.scenario import load_scenario  # noqa: E402
@@ -29,7 +30,7 @@ DT = 1.0 / 30.0
 def setup():
     s = load_scenario("acrobot")
     nominal = nominal_robot(s)
-    robot = nominal.with_errors(np.random.default_rng(7), 2e-3, 1e-3, 0.1)
+    robot = perturbed_robot(nominal, np.random.default_rng(7), 2e-3, 1e-3, 0.1)
     pose = initial_pose(s)
     tensions = robot.tension_feasibility(pose).tensions
     return s, robot, pose, tensions

@@ -223,6 +223,45 @@ def integrate_twist(pose: ArrayLike, body_twist: ArrayLike, dt: float) -> Array:
     return np.asarray(pose, dtype=float) @ se3_exp(np.asarray(body_twist, dtype=float) * dt)
 
 
+def exp_step(pose: Array, delta: Array) -> Array:
+    """``T @ exp([ν, φ]^)`` for ``delta = (ν, φ)``: :func:`integrate_twist` with dt = 1, fast.
+
+    Scalar Rodrigues formulas and one 4×4 product, for the inner loops of the model's solvers
+    (forward kinematics, elastic equilibrium); no input checks. The last row stays exactly
+    (0, 0, 0, 1).
+
+    Args:
+        pose: ``T`` (4×4 float array).
+        delta: body-twist increment ``(ν, φ)`` (6,), m and rad.
+
+    Returns:
+        The new pose, 4×4.
+    """
+    vx, vy, vz, x, y, z = delta.tolist()
+    th2 = x * x + y * y + z * z
+    if th2 < 1e-12:
+        a, b, c = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0, 1.0 / 6.0 - th2 / 120.0
+    else:
+        th = math.sqrt(th2)
+        s, co = math.sin(th), math.cos(th)
+        a, b, c = s / th, (1.0 - co) / th2, (th - s) / (th2 * th)
+    # exp([φ]×) = I + a k + b k², V = I + b k + c k², with k = [φ]× and k² = φφᵀ − θ² I.
+    xy, xz, yz = x * y, x * z, y * z
+    kv0, kv1, kv2 = y * vz - z * vy, z * vx - x * vz, x * vy - y * vx
+    dot = x * vx + y * vy + z * vz
+    return pose @ np.array(
+        [
+            [1.0 + b * (x * x - th2), -a * z + b * xy, a * y + b * xz,
+             vx + b * kv0 + c * (x * dot - th2 * vx)],
+            [a * z + b * xy, 1.0 + b * (y * y - th2), -a * x + b * yz,
+             vy + b * kv1 + c * (y * dot - th2 * vy)],
+            [-a * y + b * xz, a * x + b * yz, 1.0 + b * (z * z - th2),
+             vz + b * kv2 + c * (z * dot - th2 * vz)],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    )
+
+
 def adjoint(pose: ArrayLike) -> Array:
     """6×6 adjoint of ``T_ab``: maps a twist ``(v, ω)`` in *b* to the same twist in *a*."""
     p = np.asarray(pose, dtype=float)

@@ -30,6 +30,7 @@ from cdprfollow.model.cdpr import Cdpr
 from cdprfollow.control.controller import ControllerConfig, SurfaceFollowingController
 from cdprfollow.errors import RunInterrupted, ScenarioError
 from cdprfollow.sim.faults import SENSOR_FAULTS, FaultInjector, FaultSpec
+from cdprfollow.sim.perturb import perturbed_robot
 from cdprfollow.study.files import events_csv, write_json_atomic, write_text_atomic
 from cdprfollow.study.log import RunLog
 from cdprfollow.study.metrics import MetricSettings, compute_metrics
@@ -219,8 +220,8 @@ def build_experiment(s: Scenario) -> Experiment:
     rng = _rng_streams(s.simulation.seed)
     nominal = nominal_robot(s)
     err = s.robot.errors
-    true_robot = nominal.with_errors(rng["robot"], err.exit_point_std, err.anchor_std,
-                                     err.stiffness_rel_std)
+    true_robot = perturbed_robot(nominal, rng["robot"], err.exit_point_std, err.anchor_std,
+                                 err.stiffness_rel_std)
     surface = build_surface(s)
     plant = build_plant(s, true_robot, surface, rng["lengths"])
     if s.plant.sensor_geometry == "mujoco":
