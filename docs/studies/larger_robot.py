@@ -5,15 +5,16 @@ Usage:
     .venv/bin/python docs/studies/larger_robot.py K SEEDS OUT
     # e.g. .venv/bin/python docs/studies/larger_robot.py 2 3 runs/studies/larger_k2
 
-The scenario has a single geometry preset (``robot.preset = "acrobot"``), so this script
-builds the larger robot itself: the ACROBOT exit points scaled by K about the centre of the
-cell floor (x, y) and in height (z), the same 0.18 × 0.18 × 0.15 m platform, mass and EA.
+The package has a single robot preset (``robot.preset = "acrobot"``), so this script
+registers the larger robot itself (``acrobot_kK``, :func:`cdprfollow.model.robots.register`):
+the ACROBOT exit points scaled by K about the centre of the cell floor (x, y) and in height
+(z), the same 0.18 × 0.18 × 0.15 m platform, mass and EA.
 Everything else is scaled with scenario overrides: the scene (crease, panel radius, tags,
 initial pose, camera pose) by K about the same centre, the tags' printed size by K (so that
 the camera, K times farther, still decodes them), the path duration for the K-times longer
 path. The platform, the sensors, s* and the camera's intrinsics and error model are those of
 the paper. It then runs ``compare`` (gpm, ivw, pbvs, gpm-full) on it, in this process's
-workers (the patched robot is inherited by the forked pool).
+workers (the registered preset is inherited by the forked pool).
 """
 
 from __future__ import annotations
@@ -24,23 +25,23 @@ from pathlib import Path
 
 import numpy as np
 
-from cdprfollow.study import experiment
-
 from cdprfollow.model import robots
 from cdprfollow.study.compare import run_compare
 
 CENTRE = np.array([0.6, 0.57, 0.0])
 
 
-def scaled(k: float):
-    base = robots.acrobot
+def scaled(k: float) -> robots.RobotPreset:
+    """The preset ``acrobot_kK``: ACROBOT with its exit points scaled by k about CENTRE."""
 
-    def acrobot(mass: float = 2.5, stiffness: float = 20000.0):
-        r = base(mass=mass, stiffness=stiffness)
+    def build(mass: float = 2.5, stiffness: float = 20000.0):
+        r = robots.acrobot(mass=mass, stiffness=stiffness)
         exits = CENTRE + k * (np.asarray(r.exit_points) - CENTRE)
         return dataclasses.replace(r, exit_points=exits)
 
-    return acrobot
+    return robots.RobotPreset(name=f"acrobot_k{k:g}", build=build,
+                              source=f"ACROBOT with its exit points scaled by {k:g} "
+                                     "(docs/studies.md, study 3)")
 
 
 def overrides(k: float) -> list[str]:
@@ -56,6 +57,7 @@ def overrides(k: float) -> list[str]:
     # the platform starts 5 cm above s* as in the default (z = 0.25 m), not scaled
     start = CENTRE[:2] + k * (np.array([0.6, 0.37]) - CENTRE[:2])
     return [
+        f"robot.preset=acrobot_k{k:g}",
         f"surface.crease_y={crease:.4f}", f"surface.radius={0.9 * k:.4f}",
         f"tags.start.xy={xy(0.6, 0.35)}", f"tags.target.xy={xy(0.6, 0.72)}",
         f"tags.start.size={0.08 * k:.4f}", f"tags.target.size={0.08 * k:.4f}",
@@ -70,8 +72,7 @@ def main(argv: list[str]) -> int:
     k = float(argv[1]) if len(argv) > 1 else 2.0
     seeds = list(range(int(argv[2]) if len(argv) > 2 else 3))
     out = Path(argv[3]) if len(argv) > 3 else Path(f"runs/studies/larger_k{k:g}")
-    robots.acrobot = scaled(k)
-    experiment.robots.acrobot = robots.acrobot
+    robots.register(scaled(k), replace=True)
     res = run_compare("acrobot", ["gpm", "ivw", "pbvs", "gpm-full"], seeds, out,
                       overrides=overrides(k), workers=None)
     print(res.markdown)

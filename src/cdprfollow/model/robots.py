@@ -1,4 +1,11 @@
-"""Built-in robots.
+"""Built-in robots: a registry of presets (name → builder, provenance).
+
+A scenario names its robot by preset (``robot.preset``, docs/scenario.md); the experiment
+builds it with :func:`build_robot`. Each :class:`RobotPreset` holds a builder
+``build(mass=…, stiffness=…) -> Cdpr`` and a one-line source of its numbers; the robot it
+builds carries its own platform box (:attr:`Cdpr.platform_size`), which the simulation
+draws. Adding a robot is one call to :func:`register` (or one entry in the built-in list at
+the end of this module).
 
 ``acrobot`` is the 8-cable suspended CDPR of the paper (ACROBOT, IRT Jules Verne; Rousseau
 et al., ICRA 2023, §III-A). Provenance of its numbers (docs/design.md §3):
@@ -30,8 +37,12 @@ pattern.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
+
 import numpy as np
 
+from cdprfollow.errors import ModelError
 from cdprfollow.model.cdpr import Cdpr
 
 ACROBOT_EXIT_POINTS = np.array(
@@ -112,7 +123,7 @@ def acrobot(mass: float = 2.5, stiffness: float = 20000.0) -> Cdpr:
 
     Returns:
         The robot model; its centre of mass is the centre of the platform box,
-        (0, 0, −0.075) m in F_p.
+        (0, 0, −0.075) m in F_p, and its ``platform_size`` that box.
     """
     return Cdpr(
         exit_points=ACROBOT_EXIT_POINTS,
@@ -122,4 +133,87 @@ def acrobot(mass: float = 2.5, stiffness: float = 20000.0) -> Cdpr:
         stiffness=stiffness,
         tension_min=0.0,
         tension_max=80.0,
+        platform_size=ACROBOT_PLATFORM_SIZE,
     )
+
+
+# ---------------------------------------------------------------------------- registry
+
+
+@dataclass(frozen=True)
+class RobotPreset:
+    """A named robot.
+
+    Attributes:
+        name: the preset's name, as in ``robot.preset`` of a scenario.
+        build: ``build(mass=…, stiffness=…) -> Cdpr``: the robot with that platform mass
+            (kg) and cable EA (N), every other number its own (including
+            ``platform_size``, the box the simulation draws).
+        source: where its numbers come from, one line (the module docstring of the builder
+            gives the details).
+    """
+
+    name: str
+    build: Callable[..., Cdpr]
+    source: str
+
+
+_PRESETS: dict[str, RobotPreset] = {}
+
+
+def register(preset: RobotPreset, *, replace: bool = False) -> RobotPreset:
+    """Add a robot preset to the registry.
+
+    Args:
+        preset: the preset; its ``name`` becomes a valid ``robot.preset``.
+        replace: allow replacing a preset of the same name.
+
+    Returns:
+        ``preset``.
+
+    Raises:
+        ModelError: the name is empty or already taken (without ``replace``).
+    """
+    if not isinstance(preset, RobotPreset) or not preset.name or not callable(preset.build):
+        raise ModelError(f"robots.register: expected a RobotPreset with a name and a builder, "
+                         f"got {preset!r}")
+    if preset.name in _PRESETS and not replace:
+        raise ModelError(f"robots.register: a preset named {preset.name!r} exists; pick another "
+                         "name or pass replace=True")
+    _PRESETS[preset.name] = preset
+    return preset
+
+
+def unregister(name: str) -> None:
+    """Remove a preset (no error if it is not registered)."""
+    _PRESETS.pop(name, None)
+
+
+def preset_names() -> tuple[str, ...]:
+    """Names of the registered presets, in registration order."""
+    return tuple(_PRESETS)
+
+
+def get_preset(name: str) -> RobotPreset:
+    """The preset of that name.
+
+    Raises:
+        ModelError: unknown name (the message lists the known ones).
+    """
+    try:
+        return _PRESETS[name]
+    except (KeyError, TypeError):
+        known = ", ".join(repr(n) for n in _PRESETS)
+        raise ModelError(f"unknown robot preset {name!r}; known presets: {known}") from None
+
+
+def build_robot(name: str, mass: float, stiffness: float) -> Cdpr:
+    """The robot of preset ``name`` with that platform mass (kg) and cable EA (N)."""
+    return get_preset(name).build(mass=mass, stiffness=stiffness)
+
+
+register(RobotPreset(
+    name="acrobot", build=acrobot,
+    source="ACROBOT (IRT Jules Verne; paper §III-A): CASPR exit points and crossing pattern, "
+           "the paper's 0.18 × 0.18 × 0.15 m platform, 0–80 N (docs/design.md §3)",
+))

@@ -73,7 +73,7 @@ def _rng_streams(seed: int) -> dict[str, np.random.Generator]:
 
 def nominal_robot(s: Scenario) -> Cdpr:
     """The controller's model of the robot (as designed)."""
-    base = robots.acrobot(mass=s.robot.mass, stiffness=s.robot.stiffness)
+    base = robots.build_robot(s.robot.preset, mass=s.robot.mass, stiffness=s.robot.stiffness)
     return dataclasses.replace(base, center_of_mass=np.asarray(s.robot.center_of_mass),
                                tension_min=s.robot.tension_min, tension_max=s.robot.tension_max)
 
@@ -151,11 +151,13 @@ def fault_injector(s: Scenario) -> FaultInjector | None:
 
 
 def build_camera(s: Scenario, spec: CameraSpec, surface: Surface,
-                 rng: np.random.Generator) -> Camera:
+                 rng: np.random.Generator, robot: Cdpr | None = None) -> Camera:
     """The camera of ``camera.model``: the statistical model, or rendered frames with a real
     AprilTag detector (:mod:`cdprfollow.sim.sensors.rendered`, needs OpenCV). Both draw the
     scenario's calibration errors (``camera.focal_std`` … ``camera.mount_rotation_std_deg``,
-    times ``camera.error_scale``); the rendered frames show the platform's body."""
+    times ``camera.error_scale``); the rendered frames show the platform's body, the box of
+    ``robot.platform_size`` (``robot``: the true robot, default the scenario's nominal one;
+    no body when its size is unknown)."""
     tags = [TagSpec("start", s.tags.start.size), TagSpec("target", s.tags.target.size),
             TagSpec("mp", s.tags.mp_size, on_platform=True)]
     c, k = s.camera, s.camera.error_scale
@@ -175,9 +177,10 @@ def build_camera(s: Scenario, spec: CameraSpec, surface: Surface,
                             reference_position_std=c.reference_position_std * k,
                             reference_rotation_std=math.radians(c.reference_rotation_std_deg)
                             * k)
+        size = (robot if robot is not None else nominal_robot(s)).platform_size
         return RenderedCamera(spec, tags, rng, reference, s.tags.reference.size, render,
-                              platform_size=robots.ACROBOT_PLATFORM_SIZE,
-                              platform_mounting=mp_tag_mounting(s))
+                              platform_size=size,
+                              platform_mounting=None if size is None else mp_tag_mounting(s))
     return StatisticalCamera(spec, tags, rng)
 
 
@@ -243,7 +246,7 @@ def build_experiment(s: Scenario) -> Experiment:
     cam_spec = CameraSpec(pose=look_at(s.camera.position, s.camera.look_at),
                           period=s.camera.period, latency=s.camera.latency)
     cam_spec = cam_spec.scaled(bias=s.camera.error_scale, noise=s.camera.error_scale)
-    camera = build_camera(s, cam_spec, surface, rng["camera"])
+    camera = build_camera(s, cam_spec, surface, rng["camera"], true_robot)
     mounting = mp_tag_mounting(s)
     world = World(plant=plant, surface=surface, sensors=sensors, camera=camera, tag_poses=tags,
                   mp_tag_mounting=mounting,

@@ -26,7 +26,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
 
-from cdprfollow.errors import ScenarioError
+from cdprfollow.errors import ModelError, ScenarioError
 
 Provenance = Literal["paper", "derived", "chosen"]
 
@@ -68,9 +68,9 @@ class RobotErrors:
 class RobotConfig:
     """The CDPR: geometry from a preset, mass properties, cables."""
 
-    preset: Literal["acrobot"] = _f("acrobot", "-", "built-in geometry (docs/design.md §3: ACROBOT "
-                                    "exit points, anchors on the paper's 0.18×0.18×0.15 m "
-                                    "platform)", "derived")
+    preset: str = _f("acrobot", "-", "robot geometry, a preset of cdprfollow.model.robots "
+                     "(built in: 'acrobot', docs/design.md §3: ACROBOT exit points, anchors on "
+                     "the paper's 0.18×0.18×0.15 m platform)", "derived")
     mass: float = _f(5.0, "kg", "platform mass (not published: a few kg for an aluminium "
                      "platform with three sensors, a tag and wiring; a suspended robot's tensions "
                      "scale with it)", "chosen",
@@ -531,6 +531,14 @@ def _validate_semantics(s: Scenario) -> None:
         if len(v) != n:
             raise ScenarioError(f"{path}: expected {n} numbers, got {len(v)}")
 
+    from cdprfollow.model import robots  # numpy and the model: imported when validating
+
+    try:
+        robots.get_preset(s.robot.preset)
+    except ModelError:
+        known = ", ".join(repr(n) for n in robots.preset_names())
+        raise ScenarioError(f"robot.preset: expected one of {known} (the registered robot "
+                            f"presets), got {_describe(s.robot.preset)}") from None
     vec("robot.center_of_mass", s.robot.center_of_mass)
     vec("initial.position", s.initial.position)
     vec("initial.rpy_deg", s.initial.rpy_deg)
