@@ -11,7 +11,7 @@ import pytest
 from cdprfollow.errors import ModelError, ScenarioError
 from cdprfollow.model import robots
 from cdprfollow.model.cdpr import Cdpr
-from cdprfollow.study.experiment import build_camera, build_experiment, nominal_robot
+from cdprfollow.study.build import build_camera, build_experiment, nominal_robot
 from cdprfollow.study.scenario import load_scenario
 
 CENTRE = np.array([0.6, 0.57, 0.0])

@@ -205,8 +205,9 @@ def build_mjcf(robot: Cdpr, pose: np.ndarray, *, physics_dt: float,
     """
     m = robot.n_cables
     ea = robot.stiffness
-    inertia = box_inertia(robot.mass)
-    half = np.asarray(PLATFORM_SIZE) / 2.0
+    size = robot.platform_size if robot.platform_size is not None else PLATFORM_SIZE
+    inertia = box_inertia(robot.mass, size)
+    half = np.asarray(size) / 2.0
     box_centre = np.array([0.0, 0.0, -half[2]])  # F_p: z_p down, the box is above its bottom
     exits = "\n".join(f'    <site name="exit{i + 1}" pos="{_fmt(robot.exit_points[i])}" '
                       f'size="0.012" rgba="0.2 0.2 0.2 1"/>' for i in range(m))
