@@ -52,8 +52,8 @@ the image.
 
 Default magnitudes are those of the paper's setup (see :class:`CameraSpec`); with them the
 platform position estimated in the estimated target frame is off by per-axis RMS of the order
-of the paper's (35, 50, 36) mm over random draws (``tests/test_camera.py`` checks it), and
-per axis within a factor 1.5 of the rendered pipeline's (``tests/test_rendered_camera.py``).
+of the paper's (35, 50, 36) mm over random draws (``tests/sim/test_camera.py`` checks it), and
+per axis within a factor 1.5 of the rendered pipeline's (``tests/sim/test_rendered_camera.py``).
 """
 
 from __future__ import annotations

@@ -135,8 +135,8 @@ def test_slack_cable_pauses_the_path(nominal) -> None:
     assert "4" in out.events[0].message
 
 
-def test_non_finite_time_brakes() -> None:
-    s = load_scenario("acrobot")
+def test_non_finite_time_brakes(default_scenario) -> None:
+    s = default_scenario
     ctrl = SurfaceFollowingController(nominal_robot(s), np.array(s.sensors.positions),
                                       mp_tag_mounting(s))
     out = ctrl.update(Measurements(time=float("nan"), distances=np.full(3, 0.2)))

@@ -46,7 +46,7 @@ def domain():
         yield d
 
 
-def test_paper_experiment_over_ros2(tmp_path: Path, domain: int, monkeypatch) -> None:
+def test_paper_experiment_over_ros2(default_scenario, tmp_path: Path, domain: int, monkeypatch) -> None:
     env = isolated_environment(domain)
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # this process too
     out = tmp_path / "sim"
@@ -79,7 +79,7 @@ def test_paper_experiment_over_ros2(tmp_path: Path, domain: int, monkeypatch) ->
 
     ros = json.loads((out / "metrics.json").read_text())
     assert (out / "log.csv").exists()
-    ref = run_experiment(load_scenario("acrobot"), make_figures=False).metrics
+    ref = run_experiment(default_scenario, make_figures=False).metrics
     for m in (ros, ref):
         failed = [k for k, ok in m["checks"].items() if not ok and k != "speed"]
         assert not failed, (failed, m)

@@ -70,7 +70,7 @@ def test_every_parameter_is_documented() -> None:
 
     from cdprfollow.ros2.params import CONTROLLER_PARAMETERS, SIM_PARAMETERS
 
-    doc = (Path(__file__).resolve().parents[1] / "docs" / "ros2.md").read_text(encoding="utf-8")
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "ros2.md").read_text(encoding="utf-8")
     for p in CONTROLLER_PARAMETERS + SIM_PARAMETERS:
         name = "tag_topics.reference" if p.name.startswith("tag_topics.") else p.name
         assert f"`{name}" in doc, f"docs/ros2.md does not document the parameter {p.name}"
@@ -298,7 +298,7 @@ def test_joint_states_map_to_cables_by_name(scenario) -> None:
 def test_examples_are_well_formed() -> None:
     from pathlib import Path
 
-    folder = Path(__file__).resolve().parents[1] / "examples" / "ros2"
+    folder = Path(__file__).resolve().parents[2] / "examples" / "ros2"
     compile((folder / "cdpr_follow.launch.py").read_text(), "cdpr_follow.launch.py", "exec")
     subprocess.run(["bash", "-n", str(folder / "run_sim_and_controller.sh")], check=True)
     yaml = pytest.importorskip("yaml")

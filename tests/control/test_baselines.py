@@ -40,13 +40,13 @@ def test_ivw_weights_sum_to_one_and_fused_variance_is_smaller(vd, vv) -> None:
     assert np.all((w_d >= 0.5) == (np.asarray(vd) <= np.asarray(vv)))
 
 
-def test_ivw_constants_follow_the_documented_models() -> None:
+def test_ivw_constants_follow_the_documented_models(default_scenario) -> None:
     # σ_rot from CameraSpec defaults: √(2·2² + 1² + 2·0.3²) degrees
     assert math.degrees(bl.SIGMA_CAMERA_ROTATION) == pytest.approx(
         math.sqrt(2 * 2.0 ** 2 + 1.0 + 2 * 0.3 ** 2), rel=1e-9)
     # the control side's constant is the camera model's, which the study passes, bit for bit
     assert bl.SIGMA_CAMERA_ROTATION == ivw_camera_rotation_std()
-    cfg = controller_config(load_scenario("acrobot"))
+    cfg = controller_config(default_scenario)
     assert (cfg.ivw_distance_std, cfg.ivw_camera_position_std, cfg.ivw_camera_rotation_std) \
         == (bl.SIGMA_DISTANCE, bl.SIGMA_CAMERA_POSITION, bl.SIGMA_CAMERA_ROTATION)
     vd = bl.distance_feature_variances(POSITIONS)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from cdprfollow.study.scenario import scenario_reference
 
-DOC = Path(__file__).resolve().parents[1] / "docs" / "scenario.md"
+DOC = Path(__file__).resolve().parents[2] / "docs" / "scenario.md"
 
 
 def test_scenario_reference_is_up_to_date() -> None:

@@ -53,7 +53,7 @@ def test_sensing_floor_on_a_plane_is_the_mean_offset() -> None:
     assert tilt == pytest.approx(spatial.angle_between(n, [0, 0, 1]), abs=1e-6)
 
 
-def test_run_writes_log_metrics_figures_report(tmp_path: Path) -> None:
+def test_run_writes_log_metrics_figures_report(default_scenario, tmp_path: Path) -> None:
     out = tmp_path / "run"
     assert main(["run", "acrobot", "--out", str(out), "--set", SHORT[0], "--set", SHORT[1]]) == 0
     for name in ("log.csv", "metrics.json", "scenario.json", "report.md", "report.html",
@@ -69,7 +69,7 @@ def test_run_writes_log_metrics_figures_report(tmp_path: Path) -> None:
         assert key in metrics, key
     assert metrics["distance_floor_mm"] >= 0 and metrics["orientation_floor_deg"] >= 0
     log = read_csv_log(out / "log.csv")
-    period = load_scenario("acrobot").control.period
+    period = default_scenario.control.period
     assert len(log["t"]) == int(round(10.0 / period)) + 1
     assert np.all(np.diff(log["t"]) > 0)
     html = (out / "report.html").read_text()

@@ -413,7 +413,7 @@ def test_calibration_matches_the_papers_offsets() -> None:
     axis (the sampling error of an RMS over 200 draws is 1/√400 = 5 %, far inside it) and a
     norm of 40–90 mm (e_p = 50 mm, σ_v = 70 mm). The depth direction of the camera must be
     the worst one. The defaults are the rendered pipeline's calibration errors, and the model
-    agrees with that pipeline (tests/test_rendered_camera.py).
+    agrees with that pipeline (tests/sim/test_rendered_camera.py).
     """
     target, platform = paper_scene()
     rel_true = (se3_inv(target) @ platform)[:3, 3]
@@ -506,14 +506,14 @@ def test_tag_and_camera_arguments() -> None:
     assert obs.name == "a"
 
 
-def test_scenario_calibration_defaults_are_the_models_defaults() -> None:
+def test_scenario_calibration_defaults_are_the_models_defaults(default_scenario) -> None:
     """One set of numbers: the scenario's calibration errors are CameraSpec's and RenderSpec's
     defaults, and the built cameras draw them (times ``camera.error_scale``)."""
     from cdprfollow.study.build import build_experiment
     from cdprfollow.study.scenario import load_scenario
     from cdprfollow.sim.sensors.rendered import RenderSpec
 
-    c = load_scenario("acrobot").camera
+    c = default_scenario.camera
     spec, render = CameraSpec(pose=np.eye(4)), RenderSpec()
     assert (c.focal_std, c.principal_point_std, c.distortion_std, c.print_size_std,
             c.mount_position_std) == (spec.focal_std, spec.principal_point_std,

@@ -27,8 +27,8 @@ def settled():
     return exp, meas
 
 
-def test_waits_for_measurements() -> None:
-    s = load_scenario("acrobot")
+def test_waits_for_measurements(default_scenario) -> None:
+    s = default_scenario
     ctrl = SurfaceFollowingController(nominal_robot(s), np.array(s.sensors.positions),
                                       mp_tag_mounting(s))
     out = ctrl.update(Measurements(time=0.0, distances=np.full(3, np.nan)))
@@ -36,8 +36,8 @@ def test_waits_for_measurements() -> None:
     np.testing.assert_array_equal(out.cable_velocity, np.zeros(8))
 
 
-def test_rejects_wrong_number_of_distances() -> None:
-    s = load_scenario("acrobot")
+def test_rejects_wrong_number_of_distances(default_scenario) -> None:
+    s = default_scenario
     ctrl = SurfaceFollowingController(nominal_robot(s), np.array(s.sensors.positions),
                                       mp_tag_mounting(s))
     with pytest.raises(ModelError, match="expected shape"):

@@ -65,8 +65,8 @@ def test_finite_absurd_lengths_are_refused(override) -> None:
         load_scenario("acrobot", [override])
 
 
-def test_the_default_run_is_within_budget() -> None:
-    b = budget.check(load_scenario("acrobot"))
+def test_the_default_run_is_within_budget(default_scenario) -> None:
+    b = budget.check(default_scenario)
     assert b.control_ticks == 261 and not b.exceeded()
     assert 0 < b.log_bytes < 10_000_000
 

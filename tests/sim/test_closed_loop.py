@@ -66,9 +66,9 @@ def assert_at_the_sensing_floor(m: dict[str, Any], s: Scenario) -> None:
         f"±{tol_o:.3f}°, {K_SIGMA:g} σ)")
 
 
-def test_floor_tolerances_of_the_default_sensors() -> None:
+def test_floor_tolerances_of_the_default_sensors(default_scenario) -> None:
     """The numbers of the module docstring."""
-    tol_d, tol_o = floor_tolerances(load_scenario("acrobot"))
+    tol_d, tol_o = floor_tolerances(default_scenario)
     assert tol_d == pytest.approx(0.136, abs=0.002)
     assert tol_o == pytest.approx(0.22, abs=0.005)
     assert tol_d < 0.8 / 4  # a 0.8 mm bias is far outside

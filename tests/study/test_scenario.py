@@ -10,9 +10,9 @@ from cdprfollow.errors import ScenarioError
 from cdprfollow.study.scenario import (apply_override, builtin_names, load_scenario, scenario_reference)
 
 
-def test_builtin_acrobot_loads_with_derived_gain() -> None:
+def test_builtin_acrobot_loads_with_derived_gain(default_scenario) -> None:
     assert "acrobot" in builtin_names()
-    s = load_scenario("acrobot")
+    s = default_scenario
     assert s.name == "acrobot"
     # exp(−λ1 τ) = band: λ1 = ln(50)/3.4 for the paper's 3.4 s and a 2 % band
     assert s.lambda1 == pytest.approx(1.1506, abs=1e-4)
