@@ -169,3 +169,33 @@ def test_event_log_round_trip(tmp_path: Path) -> None:
                                                             for e in events]
     assert back[0].time == pytest.approx(12.2)
 
+
+
+def test_temporaries_are_written_in_the_staging_folder(tmp_path: Path) -> None:
+    """A process killed mid-write (SIGKILL) leaves its temporary in ``.staging/``, which the
+    next run empties, never beside the outputs."""
+    (tmp_path / ".staging").mkdir()
+    with atomic_path(tmp_path / "fig.png") as tmp:
+        assert tmp.parent == tmp_path / ".staging" and tmp.suffix == ".png"
+        tmp.write_bytes(b"png")
+    assert (tmp_path / "fig.png").read_bytes() == b"png"
+    assert list((tmp_path / ".staging").iterdir()) == []
+    (tmp_path / ".staging").rmdir()
+    with atomic_path(tmp_path / "y.json") as tmp3:   # no staging folder: beside the file
+        assert tmp3.parent == tmp_path
+        tmp3.write_text("{}")
+
+
+def test_a_run_writes_its_temporaries_in_staging(tmp_path: Path, monkeypatch) -> None:
+    import cdprfollow.viz.foxglove_log as fl
+
+    seen = []
+    original = fl.run_mcap
+
+    def spy(scene, columns, out_dir, metadata):
+        seen.append((out_dir / ".staging").is_dir())
+        return original(scene, columns, out_dir, metadata)
+
+    monkeypatch.setattr(fl, "run_mcap", spy)
+    assert cli.main(["run", "--out", str(tmp_path / "run"), "--no-figures", *SHORT]) == 0
+    assert seen == [True] and not (tmp_path / "run" / ".staging").exists()
