@@ -8,8 +8,9 @@ control ticks, sensor and camera samples, pre-flight waypoints, the log's size o
 memory — and :func:`check` refuses, with one line naming the field, a run that exceeds
 :data:`LIMITS`. ``--allow-large`` on the command line (``allow_large=True``) lifts them.
 
-The limits are designed in, not measured: about 100× the paper's run (260 control ticks,
-26 s) in each count, and a log of at most 1 GB.
+The limits are designed in, not measured: far beyond any run this tool is for (2 million
+control ticks is 55 h simulated at the paper's 0.1 s period, against its 26 s run of 261
+ticks), and a log of at most 1 GB on disk.
 """
 
 from __future__ import annotations
@@ -121,3 +122,12 @@ def check_replay(duration: float, period: float, *, allow_large: bool = False) -
                             f"{LIMITS['control_ticks']:.3g}; pass a longer period or "
                             f"--allow-large")
     return ticks
+
+
+def limits_reference() -> str:
+    """Markdown table of :data:`LIMITS` (docs/scenario.md, "Run limits")."""
+    lines = ["| count | what sets it | limit |", "|---|---|---|"]
+    for name, limit in LIMITS.items():
+        fields, what = _FIELDS[name]
+        lines.append(f"| {what} | `{fields}` | {limit:,} |")
+    return "\n".join(lines)
