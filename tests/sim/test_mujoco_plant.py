@@ -238,6 +238,36 @@ def test_tilted_planes_and_height_maps_become_mujoco_geometry(setup) -> None:
             assert abs(mj.ray(o, down) - expected) <= tol
 
 
+def test_each_surface_describes_its_own_mujoco_geometry() -> None:
+    """Primitives for planes, convex cylinders and composites' members; a height field for the
+    rest; and a surface of the user's that describes itself is drawn as it says."""
+    from cdprfollow.sim.plants.mujoco import surface_geoms
+    from cdprfollow.sim.surfaces import CylinderPatch, HeightMap, MujocoGeom, Plane, \
+        fuselage_scene
+
+    bounds = (-0.5, 1.7, -0.5, 1.7)
+    x = np.linspace(-0.5, 1.7, 8)
+    bumpy = HeightMap(x, x, 0.01 * np.add.outer(x, x))
+    trough = CylinderPatch((0.0, 0.6, 0.5), (1.0, 0.0, 0.0), 0.5, convex=False)
+    types = {"plane": [g.type for g in Plane().mujoco_geoms(bounds)],
+             "fuselage": [g.type for g in fuselage_scene().mujoco_geoms(bounds)],
+             "trough": [g.type for g in trough.mujoco_geoms(bounds)],
+             "bumpy": [g.type for g in bumpy.mujoco_geoms(bounds)]}
+    assert types == {"plane": ["plane"], "fuselage": ["plane", "cylinder"],
+                     "trough": ["hfield"], "bumpy": ["hfield"]}
+
+    class Boxed(HeightMap):
+        def mujoco_geoms(self, bounds):
+            return [MujocoGeom("plane", np.array([0.6, 0.6, 0.0]), "1 1 0.05", "floor",
+                               rotation=np.eye(3))]
+
+    geoms, assets = surface_geoms(Boxed(x, x, np.zeros((8, 8))), bounds)
+    assert assets == [] and len(geoms) == 1 and 'type="plane"' in geoms[0]
+    geoms, assets = surface_geoms(bumpy, bounds)
+    assert len(assets) == 1 and 'nrow="201" ncol="201"' in assets[0]
+    assert len(geoms) == 1 and 'type="hfield" hfield="surface0"' in geoms[0]
+
+
 def test_beams_on_the_mujoco_geometry_read_what_the_analytic_surface_gives() -> None:
     """plant.sensor_geometry = mujoco: the same beam model, rays cast by MuJoCo."""
     from cdprfollow.sim.plants.mujoco import MujocoGeometry

@@ -12,8 +12,10 @@ true surface:
   :meth:`Cdpr.cable_vectors` and its velocity ``l̇``);
 * one actuator per cable on its tendon, which *is* the winch and the elastic cable (see
   "Cable force" below);
-* the surface as geometry: a plane for :class:`~cdprfollow.sim.surfaces.Plane`, a cylinder for a
-  convex :class:`~cdprfollow.sim.surfaces.CylinderPatch`, the members of a
+* the surface as geometry, as the surface describes it
+  (:meth:`~cdprfollow.sim.surfaces.Surface.mujoco_geoms`): a plane for a
+  :class:`~cdprfollow.sim.surfaces.Plane`, a cylinder for a convex
+  :class:`~cdprfollow.sim.surfaces.CylinderPatch`, the members of a
   :class:`~cdprfollow.sim.surfaces.Composite`, and a height field sampled from the surface for
   anything else. The platform is a box that collides with it.
 
@@ -76,7 +78,7 @@ import numpy as np
 from cdprfollow.model.cdpr import Cdpr
 from cdprfollow.errors import ModelError
 from cdprfollow.sim.plants.base import WinchPlant
-from cdprfollow.sim.surfaces import Composite, CylinderPatch, Plane, Surface
+from cdprfollow.sim.surfaces import MujocoGeom, Surface
 
 try:  # optional dependency: `pip install cdpr-follow[mujoco]`
     import mujoco
@@ -134,6 +136,9 @@ def surface_geoms(surface: Surface, bounds: tuple[float, float, float, float]) -
                                                                                         list[str]]:
     """MJCF ``<geom>`` elements (and ``<asset>`` entries) that draw ``surface``.
 
+    The geometry is the surface's own description (:meth:`Surface.mujoco_geoms`); the geoms
+    are named ``surface0``, ``surface1``… in its order.
+
     Args:
         surface: the true surface.
         bounds: (x_min, x_max, y_min, y_max) of the region to cover (m).
@@ -141,58 +146,20 @@ def surface_geoms(surface: Surface, bounds: tuple[float, float, float, float]) -
     Returns:
         ``(geoms, assets)``: lists of MJCF element strings.
     """
-    x0, x1, y0, y1 = bounds
-    cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
-    hx, hy = 0.5 * (x1 - x0), 0.5 * (y1 - y0)
-    members = surface.surfaces if isinstance(surface, Composite) else (surface,)
     geoms: list[str] = []
     assets: list[str] = []
-    for k, s in enumerate(members):
+    for k, g in enumerate(surface.mujoco_geoms(bounds)):
         name = f"surface{k}"
-        if isinstance(s, Plane):
-            n = np.asarray(s.normal_vector, dtype=float)
-            p = np.asarray(s.point, dtype=float)
-            # the plane geom's normal is its local z; centre it over the workspace
-            z_at = p[2] - (n[0] * (cx - p[0]) + n[1] * (cy - p[1])) / n[2] if abs(n[2]) > 1e-9 \
-                else p[2]
-            ez = n / np.linalg.norm(n)
-            ex = np.cross([0.0, 1.0, 0.0], ez)
-            ex = ex / np.linalg.norm(ex) if np.linalg.norm(ex) > 1e-9 else np.array([1.0, 0, 0])
-            r = np.column_stack([ex, np.cross(ez, ex), ez])
-            geoms.append(f'<geom name="{name}" type="plane" pos="{_fmt([cx, cy, z_at])}" '
-                         f'quat="{_fmt(_quat(r))}" size="{hx:.6g} {hy:.6g} 0.05" '
-                         f'material="floor"/>')
-        elif isinstance(s, CylinderPatch) and s.convex:
-            a = np.asarray(s.axis_direction, dtype=float)
-            c = np.asarray(s.axis_point, dtype=float)
-            # centre the cylinder's length on the workspace's projection on the axis
-            mid = c + a * float(a[:2] @ (np.array([cx, cy]) - c[:2]))
-            half = float(np.hypot(hx, hy))
-            ez = a
-            ex = np.array([0.0, 0.0, 1.0])
-            r = np.column_stack([ex, np.cross(ez, ex), ez])
-            geoms.append(f'<geom name="{name}" type="cylinder" pos="{_fmt(mid)}" '
-                         f'quat="{_fmt(_quat(r))}" size="{s.radius:.17g} {half:.6g}" '
-                         f'material="panel"/>')
-        else:
-            nx = ny = 201
-            xs = np.linspace(x0, x1, nx)
-            ys = np.linspace(y0, y1, ny)
-            xx, yy = np.meshgrid(xs, ys)
-            z = s.height(xx.ravel(), yy.ravel()).reshape(ny, nx)
-            finite = np.isfinite(z)
-            if not finite.any():
-                continue
-            zmin = float(z[finite].min())
-            z = np.where(finite, z, zmin)
-            zmax = float(z.max())
-            span = max(zmax - zmin, 1e-6)
-            data = ((z - zmin) / span)[::-1]  # MuJoCo's first hfield row is at the largest y
-            assets.append(f'<hfield name="{name}" nrow="{ny}" ncol="{nx}" '
-                          f'size="{hx:.6g} {hy:.6g} {span:.17g} 0.01" '
-                          f'elevation="{_fmt(data)}"/>')
-            geoms.append(f'<geom name="{name}" type="hfield" hfield="{name}" '
-                         f'pos="{_fmt([cx, cy, zmin])}" material="panel"/>')
+        if g.elevation is not None:
+            nrow, ncol = g.elevation.shape
+            assets.append(f'<hfield name="{name}" nrow="{nrow}" ncol="{ncol}" size="{g.size}" '
+                          f'elevation="{_fmt(g.elevation)}"/>')
+            geoms.append(f'<geom name="{name}" type="{g.type}" hfield="{name}" '
+                         f'pos="{_fmt(g.pos)}" material="{g.material}"/>')
+            continue
+        quat = "" if g.rotation is None else f'quat="{_fmt(_quat(g.rotation))}" '
+        geoms.append(f'<geom name="{name}" type="{g.type}" pos="{_fmt(g.pos)}" {quat}'
+                     f'size="{g.size}" material="{g.material}"/>')
     return geoms, assets
 
 
@@ -521,6 +488,9 @@ class MujocoGeometry(Surface):
 
     def _closest_points(self, q: np.ndarray) -> np.ndarray:
         return self.analytic._closest_points(q)
+
+    def mujoco_geoms(self, bounds: tuple[float, float, float, float]) -> list[MujocoGeom]:
+        return self.analytic.mujoco_geoms(bounds)
 
     def _ray_cast(self, o: np.ndarray, d: np.ndarray, max_range: float) -> np.ndarray:
         n = o.shape[0]
