@@ -1,4 +1,4 @@
-"""Atomic writes of final files (text, bytes, JSON).
+"""Atomic writes of final files (text, bytes, JSON), and the reader of input text files.
 
 A final file (metrics, report, figure) is written to a temporary file in the same directory
 and renamed over its destination, so a reader — or a run killed half-way — never sees half a
@@ -17,6 +17,39 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from cdprfollow.errors import CdprFollowError, ScenarioError
+
+
+def read_text(path: str | Path | Any, label: str, *, kind: str = "text file",
+              error: type[CdprFollowError] = ScenarioError) -> str:
+    """The whole content of a UTF-8 text file, or a one-line error a user can act on.
+
+    Args:
+        path: a :class:`~pathlib.Path` (a string is taken as one) or any object with
+            ``read_bytes()`` (a package resource).
+        label: how the messages name the file (its path, or "built-in scenario acrobot").
+        kind: what the file should be, for the messages ("TOML file", "CSV text file").
+        error: the error class raised.
+
+    Raises:
+        error: ``"{label}: no such file"``, ``"…: is a directory, not a {kind}"``,
+            ``"…: cannot read (reason)"`` or ``"…: not a {kind} (not UTF-8 text at byte N: …)"``.
+    """
+    source = Path(path) if isinstance(path, str) else path
+    try:
+        raw = source.read_bytes()
+    except FileNotFoundError:
+        raise error(f"{label}: no such file") from None
+    except IsADirectoryError:
+        raise error(f"{label}: is a directory, not a {kind}") from None
+    except OSError as exc:
+        raise error(f"{label}: cannot read ({exc.strerror})") from None
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(f"{label}: not a {kind} (not UTF-8 text at byte {exc.start}: "
+                    f"{raw[exc.start:exc.start + 1]!r})") from None
 
 
 def _create_temporary(folder: Path, path: Path) -> str:

@@ -133,3 +133,20 @@ def test_camera_accuracy_out_is_a_file(tmp_path, capsys) -> None:
                                     "1", "--frames", "1", "--distances", "1", "--angles", "0",
                                     "--out", str(f)])
     assert "not a directory" in line
+
+
+def test_one_reader_of_text_files_names_the_file_and_the_problem(tmp_path) -> None:
+    """Scenarios and replayed logs are read by one function: same messages, any error class."""
+    from cdprfollow.errors import OutputError
+    from cdprfollow.files import read_text
+
+    bad = tmp_path / "bad.csv"
+    bad.write_bytes(b"t,s_1\n0.0,\xff\n")
+    with pytest.raises(OutputError, match=r"^log: not a CSV file \(not UTF-8 text at byte 10"):
+        read_text(bad, "log", kind="CSV file", error=OutputError)
+    with pytest.raises(ScenarioError, match=r"^d: is a directory, not a text file$"):
+        read_text(tmp_path, "d")
+    with pytest.raises(ScenarioError, match=r"^none: no such file$"):
+        read_text(str(tmp_path / "none"), "none")
+    (tmp_path / "ok.txt").write_bytes("café\n".encode())
+    assert read_text(tmp_path / "ok.txt", "ok") == "café\n"

@@ -29,6 +29,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from cdprfollow.errors import OutputError, ScenarioError
+from cdprfollow.files import read_text
 from cdprfollow.sim.record import MEASURED_TAGS, PHASES, group_columns
 from cdprfollow.study import budget, rundir
 
@@ -88,19 +89,7 @@ MAX_FIELD_BYTES = 128 * 1024
 def _read_rows(path: Path) -> tuple[list[list[str]], list[str]]:
     """The CSV's non-comment rows, and notes; a last row cut short by a killed writer (no
     final newline, fewer cells than the header) is dropped with a note."""
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise ScenarioError(f"replay: {path}: no such file") from None
-    except IsADirectoryError:
-        raise ScenarioError(f"replay: {path}: is a directory without a log.csv") from None
-    except OSError as exc:
-        raise ScenarioError(f"replay: {path}: cannot read ({exc.strerror})") from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(f"replay: {path}: not a CSV text file (not UTF-8 at byte "
-                            f"{exc.start})") from None
+    text = read_text(path, f"replay: {path}", kind="CSV text file")
     try:
         rows = list(csv.reader(io.StringIO(text, newline="")))
     except csv.Error as exc:
