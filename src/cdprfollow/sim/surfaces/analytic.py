@@ -289,4 +289,3 @@ class CylinderPatch(Surface):
         rotation = np.column_stack([ex, np.cross(a, ex), a])
         return [MujocoGeom("cylinder", mid, f"{self.radius:.17g} {half:.6g}", "panel",
                            rotation=rotation)]
-

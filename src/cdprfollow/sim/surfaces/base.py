@@ -372,4 +372,3 @@ class Surface(ABC):
         out = np.stack([x, y, self._height(x, y)], axis=-1)
         out[~np.isfinite(out).all(axis=1)] = np.nan
         return out
-

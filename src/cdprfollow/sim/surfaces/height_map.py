@@ -220,4 +220,3 @@ class HeightMap(Surface):
 
     def _closest_points(self, q: Array) -> Array:
         return self._closest_points_newton(q)
-
