@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike
 
 from cdprfollow.errors import ModelError
 from cdprfollow.sim.surfaces.base import (Array, MujocoGeom, Surface, _as_direction3,
-                                          _as_vector3)
+                                          _as_vector3, _centre_and_half)
 
 
 # --------------------------------------------------------------------------------------------
@@ -87,9 +87,7 @@ class Plane(Surface):
 
     def mujoco_geoms(self, bounds: tuple[float, float, float, float]) -> list[MujocoGeom]:
         """A MuJoCo plane (its normal is the geom's z), centred over ``bounds`` (m)."""
-        x0, x1, y0, y1 = bounds
-        cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
-        hx, hy = 0.5 * (x1 - x0), 0.5 * (y1 - y0)
+        cx, cy, hx, hy = _centre_and_half(bounds)
         p, n = self._p, self._n
         z_at = p[2] - (n[0] * (cx - p[0]) + n[1] * (cy - p[1])) / n[2]
         ez = n / np.linalg.norm(n)
@@ -278,9 +276,7 @@ class CylinderPatch(Surface):
         height field of :meth:`Surface.mujoco_geoms` (MuJoCo has no inside of a cylinder)."""
         if not self.convex:
             return super().mujoco_geoms(bounds)
-        x0, x1, y0, y1 = bounds
-        cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
-        hx, hy = 0.5 * (x1 - x0), 0.5 * (y1 - y0)
+        cx, cy, hx, hy = _centre_and_half(bounds)
         a = np.asarray(self.axis_direction, dtype=float)
         c = np.asarray(self.axis_point, dtype=float)
         mid = c + a * float(a[:2] @ (np.array([cx, cy]) - c[:2]))

@@ -109,6 +109,12 @@ def _check_max_range(max_range: float) -> float:
     return mr
 
 
+def _centre_and_half(bounds: tuple[float, float, float, float]) -> tuple[float, ...]:
+    """Centre ``(cx, cy)`` and half-extents ``(hx, hy)`` (m) of ``(x0, x1, y0, y1)``."""
+    x0, x1, y0, y1 = bounds
+    return 0.5 * (x0 + x1), 0.5 * (y0 + y1), 0.5 * (x1 - x0), 0.5 * (y1 - y0)
+
+
 def _normal_from_gradient(grad: Array) -> Array:
     n = np.concatenate([-grad, np.ones(grad.shape[:-1] + (1,))], axis=-1)
     return n / np.linalg.norm(n, axis=-1, keepdims=True)
@@ -269,8 +275,7 @@ class Surface(ABC):
         undefined everywhere there). Surfaces with a MuJoCo primitive override this.
         """
         x0, x1, y0, y1 = bounds
-        cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
-        hx, hy = 0.5 * (x1 - x0), 0.5 * (y1 - y0)
+        cx, cy, hx, hy = _centre_and_half(bounds)
         nx = ny = _HFIELD_SAMPLES
         xx, yy = np.meshgrid(np.linspace(x0, x1, nx), np.linspace(y0, y1, ny))
         z = self.height(xx.ravel(), yy.ravel()).reshape(ny, nx)

@@ -1,7 +1,7 @@
 """Scenario files: TOML → validated, typed configuration.
 
-A scenario is a TOML file whose sections mirror the dataclasses of :mod:`.schema`. Every field carries
-its unit, a one-line description and its *provenance* (``paper``: published in the paper;
+A scenario is a TOML file whose sections mirror the dataclasses of :mod:`.schema`. Every field
+carries its unit, a one-line description and its *provenance* (``paper``: published in the paper;
 ``derived``: computed from published values; ``chosen``: not published, chosen by us — the
 reason is in the description). ``docs/scenario.md`` is generated from this metadata
 (``cdpr-follow scenarios --doc``), so the documentation cannot drift from the code.
