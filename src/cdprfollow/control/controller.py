@@ -29,7 +29,8 @@ only while its last accepted reading is fresh; the platform-tag estimate is held
 ``monitor.max_camera_age``. With one sensor lost the path pauses, the distance is kept on the
 remaining sensors and the orientation is held (phase ``"degraded"``); with fewer than two
 sensors, a stale camera, a refused pre-flight or a numerical failure the command is braked to
-zero within the acceleration limit (phase ``"fault"``). A path interrupted this way is planned
+zero within the acceleration limit (phase ``"fault"``); so is an input that never arrives (a
+tag off-camera, a sensor that never answers: ``ControllerConfig.max_wait``). A path interrupted this way is planned
 again from where the platform is when the inputs come back. Every such decision is a
 :class:`~cdprfollow.control.monitoring.FaultEvent` (``ControlOutput.events``, :attr:`events`).
 See docs/faults.md.
@@ -111,6 +112,11 @@ class ControllerConfig:
             the platform has settled at s* (the start is consistent with the measurements).
         start_timeout: how long (s) after ``path_start_time`` an inconsistent start is
             waited for before the path is refused.
+        max_wait: how long (s) after the first tick every input may take to arrive once: the
+            platform tag, a valid reading of every distance sensor, the start and the target
+            tags. Whatever has not arrived by then is a ``never_seen`` fault event and the path
+            is refused (phase ``"fault"``): a tag off-camera or a sensor that never answers must
+            not leave the robot holding silently for the whole run.
         ivw_distance_std: σ_d (m) of one distance reading, for the ``ivw`` weights (eq. 10).
         ivw_camera_position_std: σ_v (m) of the camera's position, for the ``ivw`` weights.
         ivw_camera_rotation_std: σ_rot (rad) of each camera tilt, for the ``ivw`` weights.
@@ -144,6 +150,7 @@ class ControllerConfig:
     slack_tension: float = 0.5
     start_tolerance: float = 0.02
     start_timeout: float = 10.0
+    max_wait: float = 10.0
     ivw_distance_std: float = baselines.SIGMA_DISTANCE
     ivw_camera_position_std: float = baselines.SIGMA_CAMERA_POSITION
     ivw_camera_rotation_std: float = baselines.SIGMA_CAMERA_ROTATION
@@ -153,7 +160,7 @@ class ControllerConfig:
             "desired_distance", "lambda1", "gain_ratio", "rtol", "max_cable_velocity",
             "max_cable_acceleration", "period", "v_max", "a_max", "waypoint_period",
             "tension_gain", "preflight_spacing", "start_tolerance", "start_timeout",
-            "ivw_distance_std", "ivw_camera_position_std", "ivw_camera_rotation_std"),
+            "max_wait", "ivw_distance_std", "ivw_camera_position_std", "ivw_camera_rotation_std"),
             positive=True)
         require_finite_fields(self, ("preflight_position_margin", "tension_margin",
                                      "slack_tension"), positive=False)
@@ -295,6 +302,9 @@ class SurfaceFollowingController:
         self._last_pose: np.ndarray | None = None
         self._interrupted = False
         self._refused: str | None = None
+        self._first_time: float | None = None
+        self._awaited = True  # some input has not arrived once yet (see _check_arrivals)
+        self._sensors_seen = np.zeros(self.sensor_positions.shape[0], dtype=bool)
         self._conditions: set[str] = set()
         self._tick_events: list[FaultEvent] = []
         self.events: list[FaultEvent] = []
@@ -302,6 +312,12 @@ class SurfaceFollowingController:
         self.preflight_result: PreflightResult | None = None
         """The last pre-flight check of a planned line, if any."""
         self.trajectory: StraightLineTrajectory | None = None
+
+    @property
+    def refused(self) -> str | None:
+        """Why the path was refused (pre-flight, an inconsistent start, an input that never
+        arrived), in one line; None while it is not."""
+        return self._refused
 
     # -- events --------------------------------------------------------------------------------
 
@@ -408,7 +424,7 @@ class SurfaceFollowingController:
             rotation = self._goal_pose[:3, :3] if self._goal_pose is not None else above[:3, :3]
             self._hold_pose = spatial.make_pose(rotation, above[:3, 3])
         if (self.trajectory is not None or self._goal_pose is None
-                or t < cfg.path_start_time):
+                or t < cfg.path_start_time or "start" not in tags):
             return
         position = platform_pose[:3, 3]
         # a law that does not regulate the distance (pbvs) does not wait for s*
@@ -446,9 +462,34 @@ class SurfaceFollowingController:
                             f"{1e3 * worst:.1f} mm)")
         return consistent
 
-    def _refuse(self, t: float, message: str) -> None:
+    def _refuse(self, t: float, message: str, source: str = "preflight",
+                kind: str = "preflight") -> None:
         self._refused = message
-        self._event(t, "preflight", "preflight", message)
+        self._event(t, source, kind, message)
+
+    def _check_arrivals(self, t: float, usable: np.ndarray) -> None:
+        """Refuse the path when an input has not arrived once within ``max_wait`` of the
+        first tick: the platform tag, a valid reading of each distance sensor, the start and
+        the target tags. One ``never_seen`` event per missing input; cheap once all arrived."""
+        if self._first_time is None:
+            self._first_time = t
+        self._sensors_seen |= usable
+        held = self._held_tags()
+        missing = [(f"camera {name}", f"camera: {what} tag never seen")
+                   for name, what in (("mp", "platform"), ("start", "start"),
+                                      ("target", "target")) if name not in held]
+        missing += [(f"sensor {i + 1}", f"sensor {i + 1}: no valid reading")
+                    for i in np.flatnonzero(~self._sensors_seen)]
+        if not missing:
+            self._awaited = False
+            return
+        wait = self.config.max_wait
+        if self._refused is not None or t - self._first_time < wait:
+            return
+        self._awaited = False
+        for source, what in missing:
+            self._event(t, source, "never_seen", f"{what} in {wait:g} s; path refused")
+        self._refused = "; ".join(what for _, what in missing) + f" in {wait:g} s"
 
     def _interrupt(self, t: float) -> None:
         """Stop following the path and hold the last pose estimate; the path is planned again
@@ -510,10 +551,13 @@ class SurfaceFollowingController:
         """Phase (inputs checked, path planned or paused), then the command of the tick."""
         m, n = self.robot.exit_points.shape[0], self.sensor_positions.shape[0]
         nan_e1, nan_e2 = np.full(n, np.nan), np.full(6, np.nan)
+        if self._awaited:
+            self._check_arrivals(t, usable)
         mp = self._tags.get("mp")
         started = self._hold_pose is not None
         if mp is None or mp.value is None or (not started and not usable.all()):
-            return self._finish(np.zeros(m), "waiting", nan_e1, nan_e2, None, None,
+            phase: Phase = "fault" if self._refused is not None else "waiting"
+            return self._finish(np.zeros(m), phase, nan_e1, nan_e2, None, None,
                                 usable=usable)
         camera_age = mp.age(t)
         pose = self.platform_pose_from_tag(mp.value)

@@ -29,7 +29,7 @@ from cdprfollow.errors import ModelError, require_finite_fields
 EVENT_KINDS = (
     "no_echo", "spike", "stuck", "inconsistent", "recovered", "excluded", "restored",
     "stale", "late", "fresh", "degraded", "stopped", "resumed", "singular", "slack",
-    "over_tension", "tension_ok", "law_failure", "bad_input", "start_delayed", "preflight",
+    "over_tension", "tension_ok", "law_failure", "bad_input", "start_delayed", "preflight", "never_seen",
 )
 """Every ``FaultEvent.kind`` the controller emits (see docs/faults.md)."""
 
@@ -41,7 +41,8 @@ class FaultEvent:
     Attributes:
         time: controller clock (s) when the event was detected.
         source: the input or part concerned: ``"sensor 1"`` … ``"sensor n"``, ``"camera mp"``,
-            ``"law"``, ``"tension"``, ``"path"``, ``"preflight"``.
+            ``"law"``, ``"tension"``, ``"path"``, ``"preflight"`` (``"camera start"``,
+            ``"camera target"`` for a tag that never arrived).
         kind: one of :data:`EVENT_KINDS`.
         message: one line for a person.
     """

@@ -113,7 +113,8 @@ def controller_config(s: Scenario) -> ControllerConfig:
         preflight_position_margin=s.safety.preflight_position_margin,
         preflight_spacing=s.safety.preflight_spacing, tension_margin=s.robot.tension_margin,
         slack_tension=s.safety.slack_tension, start_tolerance=s.safety.start_tolerance,
-        start_timeout=s.safety.start_timeout, ivw_camera_rotation_std=ivw_camera_rotation_std())
+        start_timeout=s.safety.start_timeout, max_wait=s.safety.max_wait,
+        ivw_camera_rotation_std=ivw_camera_rotation_std())
 
 
 def ivw_camera_rotation_std() -> float:

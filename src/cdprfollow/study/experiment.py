@@ -26,7 +26,7 @@ from cdprfollow.study.files import events_csv
 from cdprfollow.study.log import RunLog
 from cdprfollow.study.metrics import compute_metrics
 from cdprfollow.sim.plants import Plant
-from cdprfollow.study.report import all_passed, outcome_checks, write_report
+from cdprfollow.study.report import all_passed, check_reasons, outcome_checks, write_report
 from cdprfollow.study.scenario import Scenario
 from cdprfollow.study import budget, rundir
 from cdprfollow.study.signals import deferred, interruptible
@@ -281,6 +281,7 @@ def run_metrics(exp: Experiment, log: RunLog, simulated_time: float,
     checks = outcome_checks(metrics, s.task.settling_time)
     metrics["checks"] = {c.name: c.passed for c in checks}
     metrics["passed"] = all_passed(checks)
+    metrics["check_reasons"] = check_reasons(checks)
     return metrics
 
 
@@ -318,6 +319,7 @@ def safety_metrics(controller: SurfaceFollowingController,
         "fault_events": len(controller.events),
         "fault_event_kinds": kinds,
         "first_fault_event": (controller.events[0].message if controller.events else None),
+        "path_refused": controller.refused,
         "preflight": pre.message if pre is not None else None,
         "preflight_feasible": pre.feasible if pre is not None else None,
         "preflight_worst_margin_n": pre.worst_margin if pre is not None else None,

@@ -19,11 +19,13 @@ from cdprfollow.study.metrics import PAPER
 
 @dataclass(frozen=True)
 class Check:
-    """One outcome check of the experiment: a name, the rule, and whether it holds."""
+    """One outcome check of the experiment: a name, the rule, whether it holds and, for a
+    failed check that knows it, why (one line)."""
 
     name: str
     rule: str
     passed: bool
+    reason: str = ""
 
 
 def outcome_checks(m: dict[str, Any], designed_settling: float) -> list[Check]:
@@ -51,7 +53,8 @@ def outcome_checks(m: dict[str, Any], designed_settling: float) -> list[Check]:
               (not ok(m["tension_min_n"]))
               or (m["tension_min_n"] >= m["tension_band_n"][0]
                   and m["tension_max_n"] <= m["tension_band_n"][1])),
-        Check("completed", "the path ran to its end", bool(m["completed"])),
+        Check("completed", "the path ran to its end", bool(m["completed"]),
+              "" if m["completed"] else completion_failure(m)),
     ]
     if m.get("accuracy_ratio_gated", True):
         # a ratio of two random draws: gated on the default run only (any other seed, camera
@@ -63,6 +66,28 @@ def outcome_checks(m: dict[str, Any], designed_settling: float) -> list[Check]:
     # fail a correct run). The real-time factor is reported as information; speed is what
     # ``make bench`` measures, against references.
     return checks
+
+
+def completion_failure(m: dict[str, Any]) -> str:
+    """Why the path did not run to its end, in one line, from a run's metrics."""
+    refused = m.get("path_refused")
+    if refused:
+        return f"the path never started: {refused}"
+    if m.get("interrupted"):
+        return "the run was interrupted"
+    return "the platform did not arrive at the target before the run ended"
+
+
+def check_reasons(checks: list[Check]) -> dict[str, str]:
+    """``{name: reason}`` of the failed checks that say why (``metrics.json``)."""
+    return {c.name: c.reason for c in checks if not c.passed and c.reason}
+
+
+def _result(c: Check) -> str:
+    """A check's result cell: ``pass``, or ``FAIL`` with its reason."""
+    if c.passed:
+        return "pass"
+    return f"FAIL: {c.reason}" if c.reason else "FAIL"
 
 
 def all_passed(checks: list[Check]) -> bool:
@@ -156,8 +181,8 @@ def write_report(out_dir: Path, scenario_name: str, metrics: dict[str, Any],
     md += [f"| {_md_cell(a)} | {_md_cell(b)} | {_md_cell(c)} | {_md_cell(d)} |"
            for a, b, c, d in rows]
     md += ["", "## Outcome checks", "", "| check | rule | result |", "|---|---|---|"]
-    md += [f"| {c.name} | {_md_cell(c.rule)} | {'pass' if c.passed else '**FAIL**'} |"
-           for c in checks]
+    md += [f"| {c.name} | {_md_cell(c.rule)} | "
+           f"{'pass' if c.passed else _md_cell('**' + _result(c) + '**')} |" for c in checks]
     unavailable = metrics.get("unavailable") or {}
     if unavailable:
         md += ["", "Not computed (its checks fail): "
@@ -183,7 +208,7 @@ def write_report(out_dir: Path, scenario_name: str, metrics: dict[str, Any],
     ]
     check_rows = "".join(
         f"<tr><td>{html.escape(c.name)}</td><td>{html.escape(c.rule)}</td>"
-        f"<td class={'pass' if c.passed else 'fail'}>{'pass' if c.passed else 'FAIL'}</td></tr>"
+        f"<td class={'pass' if c.passed else 'fail'}>{html.escape(_result(c))}</td></tr>"
         for c in checks)
     body = [
         f"<p class=lead>{html.escape(md[2])}</p>",

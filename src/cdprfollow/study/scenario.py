@@ -354,6 +354,11 @@ class SafetyConfig:
     start_timeout: float = _f(10.0, "s", "an inconsistent start is waited for this long after "
                               "trajectory.start_time, then the path is refused", "chosen",
                               minimum=0.0, exclusive_minimum=True)
+    max_wait: float = _f(10.0, "s", "every input must arrive once within this of the first "
+                         "tick (platform, start and target tags, each distance sensor; the "
+                         "default run has them all at its first frames, < 0.1 s); what has not "
+                         "is a `never_seen` fault event and the path is refused", "chosen",
+                         minimum=0.0, exclusive_minimum=True)
 
 
 @dataclass
