@@ -489,7 +489,7 @@ class SurfaceFollowingController:
         self._awaited = False
         for source, what in missing:
             self._event(t, source, "never_seen", f"{what} in {wait:g} s; path refused")
-        self._refused = "; ".join(what for _, what in missing) + f" in {wait:g} s"
+        self._refused = "; ".join(f"{what} in {wait:g} s" for _, what in missing)
 
     def _interrupt(self, t: float) -> None:
         """Stop following the path and hold the last pose estimate; the path is planned again
