@@ -239,7 +239,7 @@ def test_run_help_describes_check(capsys) -> None:
 
 @pytest.mark.filterwarnings("error::RuntimeWarning")
 @pytest.mark.parametrize("override, lost", [
-    ("initial.position=[0.6,0.37,-0.5]", "sensors 1, 2, 3"),   # below the floor
+    # (a platform started below the floor is refused before the run: tests/study/test_workspace.py)
     ("initial.rpy_deg=[179,0,0]", "sensors 1, 2, 3"),           # the beams point up
     ("sensors.positions=[[0.0,-5.0,0.0],[4.0,2.5,0.0],[-4.0,2.5,0.0]]", "sensor 3"),
 ])

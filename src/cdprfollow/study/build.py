@@ -192,6 +192,70 @@ def build_plant(s: Scenario, true_robot: Cdpr, surface: Surface,
     return ElasticPlant(true_robot, t0, tensions0, length_offsets=offsets)
 
 
+def _inside_footprint(robot: Cdpr, xy: np.ndarray) -> bool:
+    """Whether (x, y) lies inside the convex hull of the exit points' (x, y) (m)."""
+    from scipy.spatial import ConvexHull
+
+    hull = ConvexHull(robot.exit_points[:, :2])
+    return bool(np.all(hull.equations[:, :2] @ xy + hull.equations[:, 2] <= 1e-12))
+
+
+def _footprint_text(robot: Cdpr) -> str:
+    lo, hi = robot.exit_points[:, :2].min(axis=0), robot.exit_points[:, :2].max(axis=0)
+    return f"x {lo[0]:g}–{hi[0]:g} m, y {lo[1]:g}–{hi[1]:g} m"
+
+
+def check_workspace(s: Scenario, robot: Cdpr, surface: Surface,
+                    tags: dict[str, np.ndarray]) -> None:
+    """Refuse, before the run, tags and an initial position the robot cannot reach.
+
+    ``tags.start.xy`` and ``tags.target.xy`` must lie inside the footprint of the exit points
+    (the convex hull of their x, y), and the platform pose s* above each tag
+    (:func:`~cdprfollow.control.trajectory.target_pose_from_tag`) must have a balancing
+    tension distribution within [``robot.tension_min``, ``robot.tension_max``] on the
+    nominal robot (:meth:`Cdpr.tension_feasibility`; the run's pre-flight then asks for the
+    margin ``robot.tension_margin``). ``initial.position`` must lie inside the frame: above
+    the footprint, below the exit points and above the surface.
+
+    Raises:
+        ScenarioError: naming the field (``tags.start.xy``, ``tags.target.xy``,
+            ``initial.position``).
+    """
+    from cdprfollow.control.trajectory import target_pose_from_tag
+
+    for name in ("start", "target"):
+        key = f"tags.{name}.xy"
+        xy = np.asarray(getattr(s.tags, name).xy, dtype=float)
+        shown = f"({xy[0]:g}, {xy[1]:g}) m"
+        if not _inside_footprint(robot, xy):
+            raise ScenarioError(f"{key}: {shown} is outside the robot's workspace (the exit "
+                                f"points' footprint: {_footprint_text(robot)})")
+        pose = target_pose_from_tag(tags[name], s.task.desired_distance)
+        if not np.isfinite(pose).all():
+            raise ScenarioError(f"{key}: {shown} is not on the surface `{s.surface.kind}`")
+        feas = robot.tension_feasibility(pose)
+        if not feas.feasible:
+            p = pose[:3, 3]
+            raise ScenarioError(
+                f"{key}: the platform pose s* above {shown}, at ({p[0]:.3f}, {p[1]:.3f}, "
+                f"{p[2]:.3f}) m, has no tension distribution within "
+                f"[{robot.tension_min:g}, {robot.tension_max:g}] N (best margin "
+                f"{feas.margin:.3g} N): outside the robot's workspace")
+    p = np.asarray(s.initial.position, dtype=float)
+    shown = f"({p[0]:g}, {p[1]:g}, {p[2]:g}) m"
+    top = float(robot.exit_points[:, 2].min())
+    floor = float(surface.height(p[:1], p[1:2])[0])
+    if not _inside_footprint(robot, p[:2]):
+        raise ScenarioError(f"initial.position: {shown} is outside the robot's frame (the exit "
+                            f"points' footprint: {_footprint_text(robot)})")
+    if not p[2] < top:
+        raise ScenarioError(f"initial.position: {shown} is outside the robot's frame (above "
+                            f"the lowest exit point, z = {top:g} m)")
+    if not p[2] > floor:
+        raise ScenarioError(f"initial.position: {shown} is below the surface (z = {floor:.3f} m "
+                            f"there)")
+
+
 @dataclass
 class Experiment:
     """Everything a run needs, built from one scenario."""
@@ -207,10 +271,13 @@ def build_experiment(s: Scenario) -> Experiment:
     """Build the world (truth) and the controller (belief) of a scenario."""
     rng = _rng_streams(s.simulation.seed)
     nominal = nominal_robot(s)
+    surface = build_surface(s)
+    tags = {"start": tag_pose_on_surface(surface, s.tags.start.xy, s.tags.start.yaw_deg),
+            "target": tag_pose_on_surface(surface, s.tags.target.xy, s.tags.target.yaw_deg)}
+    check_workspace(s, nominal, surface, tags)
     err = s.robot.errors
     true_robot = perturbed_robot(nominal, rng["robot"], err.exit_point_std, err.anchor_std,
                                  err.stiffness_rel_std)
-    surface = build_surface(s)
     plant = build_plant(s, true_robot, surface, rng["lengths"])
     beam_geometry = None
     if s.plant.sensor_geometry == "mujoco":
@@ -227,8 +294,6 @@ def build_experiment(s: Scenario) -> Experiment:
                               latency=sc.latency, min_range=sc.min_range, max_range=sc.max_range)
     positions = np.asarray(sc.positions, dtype=float)
     sensors = DistanceSensorArray(positions, spec, rng=rng["sensors"])
-    tags = {"start": tag_pose_on_surface(surface, s.tags.start.xy, s.tags.start.yaw_deg),
-            "target": tag_pose_on_surface(surface, s.tags.target.xy, s.tags.target.yaw_deg)}
     cam_spec = CameraSpec(pose=look_at(s.camera.position, s.camera.look_at),
                           period=s.camera.period, latency=s.camera.latency)
     cam_spec = cam_spec.scaled(bias=s.camera.error_scale, noise=s.camera.error_scale)
