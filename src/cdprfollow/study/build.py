@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -22,7 +23,7 @@ from cdprfollow.model import robots
 from cdprfollow.model import spatial
 from cdprfollow.model.cdpr import Cdpr
 from cdprfollow.control.controller import ControllerConfig, SurfaceFollowingController
-from cdprfollow.errors import ScenarioError
+from cdprfollow.errors import CdprFollowError, ScenarioError
 from cdprfollow.sim.faults import FaultInjector, FaultSpec
 from cdprfollow.sim.perturb import perturbed_robot
 from cdprfollow.study.metrics import MetricSettings
@@ -180,7 +181,16 @@ def build_plant(s: Scenario, true_robot: Cdpr, surface: Surface,
     t0 = initial_pose(s)
     if s.plant.model == "kinematic":
         return KinematicPlant(true_robot, t0)
-    tensions0 = true_robot.tension_feasibility(t0).tensions
+    feasibility = true_robot.tension_feasibility(t0)
+    if not feasibility.feasible:
+        p = t0[:3, 3]
+        raise ScenarioError(
+            f"initial.position, initial.rpy_deg: the robot cannot hold the platform at the "
+            f"initial pose ({p[0]:g}, {p[1]:g}, {p[2]:g}) m with tensions within "
+            f"[{true_robot.tension_min:g}, {true_robot.tension_max:g}] N (best margin "
+            f"{feasibility.margin:.3g} N): move it inside the workspace, or lower "
+            f"robot.errors.* if the drawn robot is far from the nominal one")
+    tensions0 = feasibility.tensions
     offsets = rng.normal(0.0, s.robot.errors.length_offset_std, true_robot.n_cables)
     if s.plant.model == "mujoco":
         from cdprfollow.sim.plants.mujoco import MujocoPlant  # optional dependency: import lazily
@@ -256,6 +266,61 @@ def check_workspace(s: Scenario, robot: Cdpr, surface: Surface,
                             f"there)")
 
 
+def _section(prefix: str, names: str) -> tuple[str, ...]:
+    return tuple(f"{prefix}.{n}" for n in names.split())
+
+
+BUILD_STEPS: dict[str, tuple[str, ...]] = {
+    "robot": _section("robot", "preset mass stiffness center_of_mass tension_min tension_max"),
+    "true robot": _section("robot.errors", "exit_point_std anchor_std stiffness_rel_std"),
+    "plant": (("robot.errors.length_offset_std", "initial.position", "initial.rpy_deg")
+              + _section("plant", "model physics_period damping_time winch_time_constant "
+                                  "tension_limit sensor_geometry")),
+    "sensors": _section("sensors", "positions kind cone_half_angle_deg noise_std quantum "
+                                   "calibration_std period latency min_range max_range"),
+    "camera": (_section("camera", "position look_at period latency error_scale pixel_noise "
+                                  "focal_std principal_point_std distortion_std print_size_std "
+                                  "mount_position_std mount_rotation_std_deg "
+                                  "reference_position_std reference_rotation_std_deg blur")
+               + ("tags.mp_position", "tags.mp_size", "tags.start.size", "tags.target.size",
+                  "tags.reference.xy", "tags.reference.size")),
+    "world": ("control.tension.noise_std", "faults"),
+    "controller": (_section("task", "desired_distance gain_ratio law interaction rtol "
+                                    "settling_time settling_band")
+                   + _section("control", "period max_cable_velocity max_cable_acceleration "
+                                         "tension.gain")
+                   + _section("trajectory", "v_max a_max waypoint_period start_time")
+                   + _section("safety", "max_rate jump_tolerance max_relative_jump stuck_time "
+                                        "max_relative_tilt_deg max_distance_age max_camera_age "
+                                        "preflight_spacing preflight_position_margin "
+                                        "slack_tension start_tolerance start_timeout max_wait")),
+}
+"""Which scenario fields each step of :func:`build_experiment` reads, the likeliest culprit
+first: a model error raised while building is reported under the fields of its step that it
+names, else under the first (:func:`_field_error`)."""
+
+
+def _short(message: str) -> str:
+    """A model error's text without its ``Function:`` prefix and with long arrays elided."""
+    import re
+
+    head, sep, rest = message.partition(": ")
+    if sep and re.fullmatch(r"[A-Za-z_][\w.]*", head):
+        message = rest
+    return re.sub(r"\[[^\[\]]{60,}\]", "[…]", message)
+
+
+def _field_error(step: str, exc: CdprFollowError) -> ScenarioError:
+    """A builder's model error restated under the scenario fields of ``step``: the fields
+    whose name the message mentions (before its ``got …``), else the step's first."""
+    text = " ".join(str(exc).split())
+    fields = BUILD_STEPS[step]
+    said = text.split(" got ")[0]
+    named = [f for f in fields if f.rsplit(".", 1)[-1].removesuffix("_deg") in said]
+    lead = ", ".join(named or fields[:1])
+    return ScenarioError(f"{lead}: {_short(text)}")
+
+
 @dataclass
 class Experiment:
     """Everything a run needs, built from one scenario."""
@@ -268,17 +333,51 @@ class Experiment:
 
 
 def build_experiment(s: Scenario) -> Experiment:
-    """Build the world (truth) and the controller (belief) of a scenario."""
+    """Build the world (truth) and the controller (belief) of a scenario.
+
+    Raises:
+        ScenarioError: a tag or the initial position the robot cannot reach
+            (:func:`check_workspace`), or a value a model refuses — restated under the
+            scenario fields its build step reads (:data:`BUILD_STEPS`), on one line.
+    """
+    try:
+        with np.errstate(all="ignore"):  # a bad value is the error below, not a numpy warning
+            return _build_experiment(s)
+    except ScenarioError:
+        raise
+    except CdprFollowError as exc:  # a model's own error: name the scenario field instead
+        raise _field_error(getattr(exc, "build_step", "robot"), exc) from None
+
+
+class _Step:
+    """Tag an error raised inside ``with _Step(name)`` with the build step's name."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, kind: Any, exc: Any, tb: Any) -> bool:
+        if isinstance(exc, CdprFollowError) and not hasattr(exc, "build_step"):
+            exc.build_step = self.name
+        return False
+
+
+def _build_experiment(s: Scenario) -> Experiment:
     rng = _rng_streams(s.simulation.seed)
-    nominal = nominal_robot(s)
+    with _Step("robot"):
+        nominal = nominal_robot(s)
     surface = build_surface(s)
     tags = {"start": tag_pose_on_surface(surface, s.tags.start.xy, s.tags.start.yaw_deg),
             "target": tag_pose_on_surface(surface, s.tags.target.xy, s.tags.target.yaw_deg)}
     check_workspace(s, nominal, surface, tags)
     err = s.robot.errors
-    true_robot = perturbed_robot(nominal, rng["robot"], err.exit_point_std, err.anchor_std,
-                                 err.stiffness_rel_std)
-    plant = build_plant(s, true_robot, surface, rng["lengths"])
+    with _Step("true robot"):
+        true_robot = perturbed_robot(nominal, rng["robot"], err.exit_point_std, err.anchor_std,
+                                     err.stiffness_rel_std)
+    with _Step("plant"):
+        plant = build_plant(s, true_robot, surface, rng["lengths"])
     beam_geometry = None
     if s.plant.sensor_geometry == "mujoco":
         if s.plant.model != "mujoco":
@@ -288,24 +387,29 @@ def build_experiment(s: Scenario) -> Experiment:
 
         beam_geometry = MujocoGeometry(plant, surface)  # the beams (and their truth) hit it
     sc = s.sensors
-    spec = DistanceSensorSpec(kind=sc.kind, cone_half_angle=math.radians(sc.cone_half_angle_deg),
-                              noise_std=sc.noise_std, quantum=sc.quantum,
-                              calibration_std=sc.calibration_std, period=sc.period,
-                              latency=sc.latency, min_range=sc.min_range, max_range=sc.max_range)
-    positions = np.asarray(sc.positions, dtype=float)
-    sensors = DistanceSensorArray(positions, spec, rng=rng["sensors"])
-    cam_spec = CameraSpec(pose=look_at(s.camera.position, s.camera.look_at),
-                          period=s.camera.period, latency=s.camera.latency)
-    cam_spec = cam_spec.scaled(bias=s.camera.error_scale, noise=s.camera.error_scale)
-    camera = build_camera(s, cam_spec, surface, rng["camera"], true_robot)
-    mounting = mp_tag_mounting(s)
-    world = World(plant=plant, surface=surface, sensors=sensors, camera=camera, tag_poses=tags,
-                  mp_tag_mounting=mounting,
-                  tension_noise_std=(s.control.tension.noise_std
-                                     if s.plant.model != "kinematic" else None),
-                  rng=rng["tension_noise"], faults=fault_injector(s),
-                  beam_geometry=beam_geometry)
-    controller = SurfaceFollowingController(nominal, positions, mounting, controller_config(s))
+    with _Step("sensors"):
+        spec = DistanceSensorSpec(
+            kind=sc.kind, cone_half_angle=math.radians(sc.cone_half_angle_deg),
+            noise_std=sc.noise_std, quantum=sc.quantum, calibration_std=sc.calibration_std,
+            period=sc.period, latency=sc.latency, min_range=sc.min_range, max_range=sc.max_range)
+        positions = np.asarray(sc.positions, dtype=float)
+        sensors = DistanceSensorArray(positions, spec, rng=rng["sensors"])
+    with _Step("camera"):
+        cam_spec = CameraSpec(pose=look_at(s.camera.position, s.camera.look_at),
+                              period=s.camera.period, latency=s.camera.latency)
+        cam_spec = cam_spec.scaled(bias=s.camera.error_scale, noise=s.camera.error_scale)
+        camera = build_camera(s, cam_spec, surface, rng["camera"], true_robot)
+        mounting = mp_tag_mounting(s)
+    with _Step("world"):
+        world = World(plant=plant, surface=surface, sensors=sensors, camera=camera,
+                      tag_poses=tags, mp_tag_mounting=mounting,
+                      tension_noise_std=(s.control.tension.noise_std
+                                         if s.plant.model != "kinematic" else None),
+                      rng=rng["tension_noise"], faults=fault_injector(s),
+                      beam_geometry=beam_geometry)
+    with _Step("controller"):
+        controller = SurfaceFollowingController(nominal, positions, mounting,
+                                                controller_config(s))
     rates = Rates(control_period=s.control.period, sensor_period=sc.period,
                   sensor_latency=sc.latency, camera_period=s.camera.period,
                   camera_latency=s.camera.latency)

@@ -153,6 +153,10 @@ class DistanceSensorSpec:
         )
 
 
+_RENORMALISE_ABOVE = 1e-12
+"""Largest |‖d‖² − 1| of a rotated beam direction used as it is (rounding gives ~1e-16)."""
+
+
 def _cone_directions(axis: Array, half_angle: float, rings: int) -> Array:
     """Axis plus ``rings`` rings of unit directions (ring k: polar angle kα/K, 6k azimuths)."""
     helper = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
@@ -313,6 +317,12 @@ class DistanceSensorArray:
         r, p = t_wp[:3, :3], t_wp[:3, 3]
         origins = self._pos @ r.T + p  # (n, 3)
         dirs = self._dirs @ r.T  # (m, 3)
+        # check_pose accepts a rotation within ROTATION_TOL (1e-6) of orthonormal; the ray cast
+        # wants unit directions to 1e-9: renormalise the rare rotation that stretches them
+        # (an exact rotation leaves them as they are, bit for bit)
+        dev = np.vecdot(dirs, dirs) - 1.0
+        if not np.abs(dev).max() <= _RENORMALISE_ABOVE:
+            dirs = dirs / np.sqrt(dev + 1.0)[:, None]
         n, m = origins.shape[0], dirs.shape[0]
         if self._spec.kind == "laser":
             t = surface.ray_cast(origins, dirs[0])
