@@ -180,7 +180,34 @@ def _run(exp: Experiment, out_dir: Path | None, make_figures: bool, live: Any) -
             with deferred():
                 _write_interrupted(out_dir, s, log, exp.controller, exc, phase)
         raise
+    except OSError as exc:  # a full disk (ENOSPC) or an output that cannot be written
+        error = exc if isinstance(exc, OutputError) else OutputError(
+            f"{out_dir}: cannot write the run's outputs ({exc.strerror or exc}) while "
+            f"writing {phase}")
+        if out_dir is not None:
+            with deferred():
+                _write_failed(out_dir, s, log, exp.controller, str(error), phase)
+        raise error from None
     return RunResult(exp, log, metrics, out_dir)
+
+
+def _write_failed(out_dir: Path, s: Scenario, log: RunLog,
+                  controller: SurfaceFollowingController, message: str, phase: str) -> None:
+    """What a run that could not write its outputs leaves, if the disk still takes it: a
+    ``metrics.json`` marked failed (``passed`` false, ``failed``: the error, ``phase``)."""
+    try:
+        log.close()
+    except OSError:
+        pass
+    t = log["t"]
+    metrics = {"scenario": s.name, "seed": s.simulation.seed, "interrupted": False,
+               "failed": message, "phase": phase, "passed": False, "ticks": int(t.size),
+               "simulated_time_s": float(t[-1]) if t.size else 0.0,
+               "fault_events": len(controller.events)}
+    try:
+        write_json_atomic(out_dir / "metrics.json", metrics)
+    except OSError:
+        pass  # nothing more can be written: the one-line error says why
 
 
 def _write_outputs(exp: Experiment, log: RunLog, metrics: dict[str, Any], out_dir: Path,

@@ -54,7 +54,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from cdprfollow.errors import CdprFollowError
+from cdprfollow.errors import CdprFollowError, OutputError
 from cdprfollow.model import spatial
 from cdprfollow.sim.record import MEASURED_TAGS, PHASES, TickRecord, counts, log_columns
 
@@ -115,10 +115,14 @@ class RunLog:
         self._nan_sensors = np.full(n_sensors, np.nan)
         self._surface: Any = surface
         self._robot: Any = robot
+        self.path = Path(path) if path is not None else None
         if path is not None:
-            self._file = open(path, "w", newline="", encoding="utf-8")  # noqa: SIM115
-            self._writer = csv.writer(self._file)
-            self._writer.writerow(self.columns)
+            try:
+                self._file = open(path, "w", newline="", encoding="utf-8")  # noqa: SIM115
+                self._writer = csv.writer(self._file)
+                self._writer.writerow(self.columns)
+            except OSError as exc:
+                self._fail(exc)
 
     # -- recording ----------------------------------------------------------------------------
 
@@ -252,20 +256,48 @@ class RunLog:
         self._blocks = [data]
         assert self._file is not None
         start = time.perf_counter()
-        self._file.write("".join(",".join(map(repr, row)) + "\n"
-                                 for row in data[self._written:].tolist()))
+        try:
+            end = self._file.tell()
+            self._file.write("".join(",".join(map(repr, row)) + "\n"
+                                     for row in data[self._written:].tolist()))
+            self._file.flush()
+        except OSError as exc:  # a full disk: cut back to the last whole row, then say so
+            self._fail(exc, end)
         self._written = data.shape[0]
-        self._file.flush()
         self.write_time += time.perf_counter() - start
 
+    def _fail(self, exc: OSError, keep: int | None = None) -> None:
+        """Stop writing after an OSError: truncate to ``keep`` bytes (the whole rows written
+        before), close the file and raise :class:`OutputError` naming it."""
+        f, self._file, self._writer = self._file, None, None
+        if f is not None:
+            try:
+                if keep is not None:
+                    f.seek(keep)
+                    f.truncate()
+                f.close()
+            except OSError:
+                pass  # the reader leaves a cut last row out (read_csv_log)
+        raise OutputError(f"{self.path}: cannot write the log "
+                          f"({exc.strerror or exc}); the run stopped after "
+                          f"{self._written} whole rows") from None
+
     def close(self) -> None:
-        """Flush and close the file."""
-        if self._raw:
+        """Flush and close the file.
+
+        Raises:
+            OutputError: the file cannot be written (a full disk: ``ENOSPC``); it keeps only
+                whole rows.
+        """
+        if self._raw and self._file is not None:
             self.flush()
         if self._file is not None:
-            self._file.close()
-            self._file = None
-            self._writer = None
+            f, self._file, self._writer = self._file, None, None
+            try:
+                f.close()
+            except OSError as exc:
+                self._file = f
+                self._fail(exc)
 
     # -- reading ------------------------------------------------------------------------------
 
@@ -372,11 +404,32 @@ def _tilt(pose: np.ndarray, surface: Any) -> float:
 def read_csv_log(path: str | Path) -> dict[str, np.ndarray]:
     """Read a run's ``log.csv`` back as a dict of columns (the MCAP writer takes it as is).
 
+    A last row cut short (a run killed, or a disk that filled up, while it was written: fewer
+    fields than the header, or no final newline) is left out; any other row of the wrong
+    width is refused.
+
     Raises:
         CdprFollowError: a column of :data:`~cdprfollow.sim.record.LOG_COLUMNS` is missing
-            (not a run log).
+            (not a run log), or a row other than the last has the wrong number of fields.
     """
-    data = np.genfromtxt(path, delimiter=",", names=True)
+    try:
+        with open(path, encoding="utf-8", newline="") as f:
+            lines = f.read().split("\n")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise CdprFollowError(f"{path}: cannot read the log ({exc})") from None
+    if lines and lines[-1] == "":
+        lines.pop()  # the final newline
+        width = lines[0].count(",") + 1 if lines else 0
+        if len(lines) > 1 and lines[-1].count(",") + 1 < width:
+            lines.pop()  # a last row cut short
+    elif len(lines) > 1:
+        lines.pop()  # no final newline: the last row was cut while it was written
+    width = lines[0].count(",") + 1 if lines else 0
+    for i, line in enumerate(lines[1:], start=2):
+        if line.count(",") + 1 != width:
+            raise CdprFollowError(f"{path}: line {i} has {line.count(',') + 1} fields, the "
+                                  f"header {width}: not a whole run log")
+    data = np.genfromtxt(lines, delimiter=",", names=True)
     columns = {name: np.asarray(data[name]) for name in data.dtype.names}
     missing = [c for c in log_columns(*counts(columns)) if c not in columns]
     if missing:
