@@ -358,10 +358,9 @@ class _Step:
     def __enter__(self) -> None:
         return None
 
-    def __exit__(self, kind: Any, exc: Any, tb: Any) -> bool:
+    def __exit__(self, kind: Any, exc: Any, tb: Any) -> None:
         if isinstance(exc, CdprFollowError) and not hasattr(exc, "build_step"):
-            exc.build_step = self.name
-        return False
+            setattr(exc, "build_step", self.name)  # noqa: B010 - an attribute of this module
 
 
 def _build_experiment(s: Scenario) -> Experiment:
