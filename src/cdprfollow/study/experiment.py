@@ -26,7 +26,7 @@ from cdprfollow.study.files import events_csv
 from cdprfollow.study.log import RunLog
 from cdprfollow.study.metrics import compute_metrics
 from cdprfollow.sim.plants import Plant
-from cdprfollow.study.report import all_passed, outcome_checks, write_report
+from cdprfollow.study.report import all_passed, check_reasons, outcome_checks, write_report
 from cdprfollow.study.scenario import Scenario
 from cdprfollow.study import budget, rundir
 from cdprfollow.study.signals import deferred, interruptible
@@ -180,7 +180,34 @@ def _run(exp: Experiment, out_dir: Path | None, make_figures: bool, live: Any) -
             with deferred():
                 _write_interrupted(out_dir, s, log, exp.controller, exc, phase)
         raise
+    except OSError as exc:  # a full disk (ENOSPC) or an output that cannot be written
+        error = exc if isinstance(exc, OutputError) else OutputError(
+            f"{out_dir}: cannot write the run's outputs ({exc.strerror or exc}) while "
+            f"writing {phase}")
+        if out_dir is not None:
+            with deferred():
+                _write_failed(out_dir, s, log, exp.controller, str(error), phase)
+        raise error from None
     return RunResult(exp, log, metrics, out_dir)
+
+
+def _write_failed(out_dir: Path, s: Scenario, log: RunLog,
+                  controller: SurfaceFollowingController, message: str, phase: str) -> None:
+    """What a run that could not write its outputs leaves, if the disk still takes it: a
+    ``metrics.json`` marked failed (``passed`` false, ``failed``: the error, ``phase``)."""
+    try:
+        log.close()
+    except OSError:
+        pass
+    t = log["t"]
+    metrics = {"scenario": s.name, "seed": s.simulation.seed, "interrupted": False,
+               "failed": message, "phase": phase, "passed": False, "ticks": int(t.size),
+               "simulated_time_s": float(t[-1]) if t.size else 0.0,
+               "fault_events": len(controller.events)}
+    try:
+        write_json_atomic(out_dir / "metrics.json", metrics)
+    except OSError:
+        pass  # nothing more can be written: the one-line error says why
 
 
 def _write_outputs(exp: Experiment, log: RunLog, metrics: dict[str, Any], out_dir: Path,
@@ -281,6 +308,7 @@ def run_metrics(exp: Experiment, log: RunLog, simulated_time: float,
     checks = outcome_checks(metrics, s.task.settling_time)
     metrics["checks"] = {c.name: c.passed for c in checks}
     metrics["passed"] = all_passed(checks)
+    metrics["check_reasons"] = check_reasons(checks)
     return metrics
 
 
@@ -318,6 +346,7 @@ def safety_metrics(controller: SurfaceFollowingController,
         "fault_events": len(controller.events),
         "fault_event_kinds": kinds,
         "first_fault_event": (controller.events[0].message if controller.events else None),
+        "path_refused": controller.refused,
         "preflight": pre.message if pre is not None else None,
         "preflight_feasible": pre.feasible if pre is not None else None,
         "preflight_worst_margin_n": pre.worst_margin if pre is not None else None,
