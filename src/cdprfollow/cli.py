@@ -12,8 +12,11 @@ Dask cluster, resumable (:mod:`cdprfollow.study.sweep`).
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from cdprfollow import __version__
@@ -22,6 +25,31 @@ from cdprfollow.errors import CdprFollowError, RunInterrupted
 EXIT_CHECK_FAILED = 1
 """``run --check``: the run finished and wrote everything, but an outcome check failed."""
 EXIT_USAGE = 2
+
+log = logging.getLogger("cdprfollow.cli")
+"""Progress and notes (stderr); the results a command prints go to stdout."""
+
+LEVELS = {"quiet": logging.WARNING, None: logging.INFO, "verbose": logging.DEBUG}
+"""Level of the ``cdprfollow`` loggers for ``-q``, the default and ``-v``."""
+
+
+@contextmanager
+def logging_to_stderr(verbosity: str | None) -> Iterator[None]:
+    """Send the ``cdprfollow`` loggers to stderr, plain ``%(message)s``, at the level of
+    ``-q`` / ``-v`` (:data:`LEVELS`), for the time of one command; then restore them."""
+    logger = logging.getLogger("cdprfollow")
+    handler = logging.StreamHandler(sys.stderr)  # the stderr of this call (tests capture it)
+    handler.setFormatter(logging.Formatter("%(message)s"))
+    saved = logger.level, logger.propagate
+    logger.addHandler(handler)
+    logger.setLevel(LEVELS[verbosity])
+    logger.propagate = False  # an application's root handlers would print every line twice
+    try:
+        yield
+    finally:
+        logger.removeHandler(handler)
+        logger.setLevel(saved[0])
+        logger.propagate = saved[1]
 
 
 def _out_dir(text: str) -> Path:
@@ -39,23 +67,26 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.scenario, args.set or (), seed=args.seed)
     out = Path(args.out)
-    budget.check(scenario, allow_large=args.allow_large)  # before anything runs
+    b = budget.check(scenario, allow_large=args.allow_large)  # before anything runs
+    log.debug(f"scenario {args.scenario} → {scenario.name}, overrides {args.set or []}; "
+              f"{b.control_ticks} control ticks, ~{b.log_bytes / 1e6:.2g} MB of log")
     check_out_dir(out, args.force)
+    log.debug(f"output directory {out.resolve()}")
     video = None
     if getattr(args, "video", None) is not None:
         from cdprfollow.viz.video import check_path, select_gl
 
         video = check_path(out / args.video)  # an absolute FILE stays as given
-        print(f"video: rendering with MUJOCO_GL={select_gl()}")  # before mujoco is imported
+        log.info(f"video: rendering with MUJOCO_GL={select_gl()}")  # before mujoco is imported
     live = None
     if getattr(args, "live", False):
         from cdprfollow.viz.live import LiveView
 
         live = LiveView(port=args.live_port, speed=args.live_speed)
-        print(f"live: Foxglove WebSocket on {live.start()} (Foxglove: Open connection → "
-              f"Foxglove WebSocket), {args.live_speed:g}× real time", flush=True)
-    print(f"running {scenario.name} (seed {scenario.simulation.seed}, "
-          f"{scenario.simulation.duration:g} s simulated) ...", flush=True)
+        log.info(f"live: Foxglove WebSocket on {live.start()} (Foxglove: Open connection → "
+                 f"Foxglove WebSocket), {args.live_speed:g}× real time")
+    log.info(f"running {scenario.name} (seed {scenario.simulation.seed}, "
+             f"{scenario.simulation.duration:g} s simulated) ...")
     try:
         result = run_experiment(scenario, out, force=args.force,
                                 make_figures=not args.no_figures, live=live,
@@ -103,7 +134,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"metrics: {out / 'metrics.json'}")
     from cdprfollow.viz.foxglove_log import mcap_note
 
-    print(mcap_note(out))
+    log.info(mcap_note(out))
     if video is not None:
         from cdprfollow.viz.video import render_run
 
@@ -140,7 +171,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         print("  fault events: " + ", ".join(f"{k} {v}" for k, v in sm["event_kinds"].items())
               + f" ({out / 'events.csv'})")
     for note in sm["notes"]:
-        print(f"  note: {note}")
+        log.warning(f"  note: {note}")
     print(f"commands: {out / 'commands.csv'}"
           + (f"  report: {out / 'replay.html'}" if not args.no_figures else ""))
     return 0
@@ -159,9 +190,10 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
 
 
 def _cmd_camera_accuracy(args: argparse.Namespace) -> int:
-    from cdprfollow.study.camera_accuracy import measure, write
     from cdprfollow.errors import ScenarioError
+    from cdprfollow.study import rundir
     from cdprfollow.study.build import build_experiment
+    from cdprfollow.study.camera_accuracy import check_grid, measure, write
     from cdprfollow.study.scenario import load_scenario
 
     scenario = load_scenario(args.scenario, args.set or ())
@@ -175,10 +207,14 @@ def _cmd_camera_accuracy(args: argparse.Namespace) -> int:
     from cdprfollow.sim.sensors.camera import look_at
 
     spec = type(spec)(**{**spec.__dict__, "pose": look_at([0.0, 0.0, 0.0], [0.0, 1.0, 0.0])})
+    models = args.models.split(",")
+    for model in models:  # every model's grid, then the output directory, before measuring
+        check_grid(model, distances, angles, args.seeds, args.frames)
+    rundir.ensure_dir(Path(args.out))
     rows = []
-    for model in args.models.split(","):
-        if model not in ("statistical", "rendered"):
-            raise ScenarioError(f"--models: expected statistical and/or rendered, got {model!r}")
+    for model in models:
+        log.debug(f"measuring the {model} camera: {len(distances)} distances × "
+                  f"{len(angles)} angles × {args.seeds} seeds × {args.frames} frames")
         rows += measure(model, distances, angles, seeds=args.seeds, frames=args.frames,
                         spec=spec)
     csv_path, png = write(rows, Path(args.out))
@@ -199,8 +235,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     laws = parse_laws(args.laws) if args.laws is not None else list(LAW_NAMES)
     seeds = seeds_from(args.seeds, args.first_seed)
     out = Path(args.out)
-    print(f"comparing {', '.join(laws)} on {args.scenario}, seeds {seeds[0]}–{seeds[-1]} ...",
-          flush=True)
+    log.info(f"comparing {', '.join(laws)} on {args.scenario}, seeds {seeds[0]}–{seeds[-1]} ...")
     res = run_compare(args.scenario, laws, seeds, out, overrides=args.set or (),
                       workers=args.workers, scheduler=args.scheduler,
                       figure=not args.no_figures)
@@ -214,17 +249,15 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from cdprfollow.study.sweep import parse_grid, run_sweep, seeds_from
+    from cdprfollow.study.sweep import check_size, parse_grid, run_sweep, seeds_from
 
     grid = parse_grid(args.grid or [])
     seeds = seeds_from(args.seeds, args.first_seed)
-    n = len(seeds)
-    for values in grid.values():
-        n *= len(values)
+    n = check_size(grid, len(seeds))
     where = f"scheduler {args.scheduler}" if args.scheduler else \
         f"{args.workers or 'all'} local worker(s)"
-    print(f"sweep of {args.scenario}: {n} runs ({' × '.join(str(len(v)) for v in grid.values())}"
-          f"{' × ' if grid else ''}{len(seeds)} seeds) on {where} ...", flush=True)
+    log.info(f"sweep of {args.scenario}: {n} runs ({' × '.join(str(len(v)) for v in grid.values())}"
+             f"{' × ' if grid else ''}{len(seeds)} seeds) on {where} ...")
     sw = run_sweep(args.scenario, grid, seeds, Path(args.out), overrides=args.set or (),
                    workers=args.workers, scheduler=args.scheduler,
                    retry_failed=args.retry_failed)
@@ -254,14 +287,33 @@ def _add_parallel_options(p: argparse.ArgumentParser) -> None:
                             "tcp://127.0.0.1:8786 (needs the 'sweep' extra)")
 
 
+_QUIET, _VERBOSE = ("-q", "--quiet"), ("-v", "--verbose")
+
+
+def _add_verbosity(p: argparse.ArgumentParser, default: object) -> None:
+    """``-q`` / ``-v`` on the main parser (``default`` None) and on every command (``default``
+    SUPPRESS, so that ``cdpr-follow -q run`` and ``cdpr-follow run -q`` both work)."""
+    group = p.add_mutually_exclusive_group()
+    group.add_argument(*_QUIET, dest="verbosity", action="store_const", const="quiet",
+                       default=default,
+                       help="print only the results, warnings and errors (no progress, no "
+                            "notes)")
+    group.add_argument(*_VERBOSE, dest="verbosity", action="store_const", const="verbose",
+                       default=default,
+                       help="also print debug lines (scenario, run budget, directories)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (exposed for documentation and tests)."""
     parser = argparse.ArgumentParser(
         prog="cdpr-follow",
         description="Constant distance and orientation following of an unknown surface with a "
                     "cable-driven parallel robot (Rousseau et al., ICRA 2023): simulate, run and "
-                    "study the GPM controller.")
+                    "study the GPM controller.",
+        epilog="Results go to stdout; progress and notes to stderr (-q: none, -v: also debug "
+               "lines); an error is one line 'cdpr-follow: error: …' on stderr, exit status 2.")
     parser.add_argument("--version", action="version", version=f"cdpr-follow {__version__}")
+    _add_verbosity(parser, None)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     run = sub.add_parser("run", help="run a scenario and write its log, metrics, figures, report",
@@ -406,6 +458,9 @@ def build_parser() -> argparse.ArgumentParser:
                                     "[--ros-args ...]")
     r2.add_argument("ros2_args", nargs=argparse.REMAINDER)
     r2.set_defaults(func=_cmd_ros2)
+    for name, command in sub.choices.items():
+        if name != "ros2":
+            _add_verbosity(command, argparse.SUPPRESS)
     return parser
 
 
@@ -413,13 +468,29 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``cdpr-follow`` console script."""
     parser = build_parser()
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv[:1] == ["ros2"]:  # its own parser (cdprfollow.ros2.cli); --ros-args go to ROS
-        args = argparse.Namespace(command="ros2", func=_cmd_ros2, ros2_args=argv[1:])
+    i = 0
+    while i < len(argv) and argv[i] in (*_QUIET, *_VERBOSE):
+        i += 1
+    if argv[i:i + 1] == ["ros2"]:  # its own parser (cdprfollow.ros2.cli); --ros-args go to ROS
+        args = parser.parse_args(argv[:i])  # the -q / -v before it
+        args = argparse.Namespace(command="ros2", func=_cmd_ros2, ros2_args=argv[i + 1:],
+                                  verbosity=args.verbosity)
     else:
         args = parser.parse_args(argv)
     if not getattr(args, "command", None):
-        parser.print_help()
+        parser.print_usage(sys.stderr)
+        print(f"cdpr-follow: error: expected a command ({', '.join(_COMMANDS)}); see "
+              f"cdpr-follow --help", file=sys.stderr)
         return EXIT_USAGE
+    with logging_to_stderr(args.verbosity):
+        return _dispatch(args)
+
+
+_COMMANDS = ("run", "replay", "scenarios", "compare", "sweep", "camera-accuracy", "ros2")
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    """Run a parsed command; every error of the project becomes one line on stderr."""
     try:
         return int(args.func(args))
     except RunInterrupted as exc:

@@ -11,6 +11,7 @@ one line (exit status 2).
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 import threading
@@ -20,6 +21,17 @@ from cdprfollow.errors import CdprFollowError
 from cdprfollow.ros2 import Ros2Unavailable, require_ros2
 
 EXIT_USAGE = 2
+
+
+def _seconds(text: str) -> float:
+    """``--timeout S``: a finite number of seconds > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f"expected a number of seconds > 0, got {text!r}")
+    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -47,7 +59,8 @@ def build_parser() -> argparse.ArgumentParser:
     lc.add_argument("target", help="node name, e.g. /cdpr_follow_controller")
     lc.add_argument("transitions", nargs="+",
                     choices=["configure", "activate", "deactivate", "cleanup", "shutdown"])
-    lc.add_argument("--timeout", type=float, default=10.0, help="seconds per service call")
+    lc.add_argument("--timeout", type=_seconds, default=10.0,
+                    help="seconds per service call (default 10)")
     return parser
 
 
@@ -168,7 +181,9 @@ def main(argv: list[str]) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if not args.node:
-        parser.print_help()
+        parser.print_usage(sys.stderr)
+        print("cdpr-follow: error: expected a node (controller, sim, lifecycle); see "
+              "cdpr-follow ros2 --help", file=sys.stderr)
         return EXIT_USAGE
     try:
         require_ros2()

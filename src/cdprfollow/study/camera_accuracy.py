@@ -26,6 +26,10 @@ from cdprfollow.study import rundir
 
 Model = Literal["statistical", "rendered"]
 
+MAX_FRAMES = {"statistical": 1_000_000, "rendered": 20_000}
+"""Most frames (distances × angles × seeds × frames) one measurement takes per model: a few
+minutes of work (a rendered frame costs about a thousand statistical ones)."""
+
 
 @dataclass(frozen=True)
 class AccuracyRow:
@@ -76,7 +80,7 @@ def measure(model: Model = "statistical", distances: Sequence[float] = (1.0, 1.2
             fewer than one seed or frame, an unknown model, or a grid where the camera sees
             the tag at no point (the table would be all NaN).
     """
-    _check_grid(model, distances, angles_deg, seeds, frames)
+    check_grid(model, distances, angles_deg, seeds, frames)
     cam_pose = look_at([0.0, 0.0, 0.0], [0.0, 1.0, 0.0])  # looking along +y_w, z_w up
     spec = spec if spec is not None else CameraSpec(pose=cam_pose)
     r_wc = spec.pose[:3, :3]
@@ -124,8 +128,13 @@ def measure(model: Model = "statistical", distances: Sequence[float] = (1.0, 1.2
     return rows
 
 
-def _check_grid(model: str, distances: Sequence[float], angles_deg: Sequence[float],
-                seeds: int, frames: int) -> None:
+def check_grid(model: str, distances: Sequence[float], angles_deg: Sequence[float],
+               seeds: int, frames: int) -> None:
+    """Refuse a measurement grid that is empty, non-finite, out of range or too large.
+
+    Raises:
+        ScenarioError: one line naming the option (``--models``, ``--distances``, …).
+    """
     if model not in ("statistical", "rendered"):
         raise ScenarioError(f"--models: expected statistical and/or rendered, got {model!r}")
     if not distances or not all(math.isfinite(d) and d > 0.0 for d in distances):
@@ -137,6 +146,11 @@ def _check_grid(model: str, distances: Sequence[float], angles_deg: Sequence[flo
     for name, n in (("--seeds", seeds), ("--frames", frames)):
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise ScenarioError(f"{name}: expected at least 1, got {n}")
+    total = len(distances) * len(angles_deg) * seeds * frames
+    if total > MAX_FRAMES[model]:
+        raise ScenarioError(f"--seeds, --frames: the {model} grid needs {total:.3g} frames "
+                            f"(distances × angles × seeds × frames), more than the limit of "
+                            f"{MAX_FRAMES[model]:,}; measure fewer points")
 
 
 def write(rows: list[AccuracyRow], out_dir: Path) -> tuple[Path, Path]:

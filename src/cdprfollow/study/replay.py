@@ -192,7 +192,29 @@ def parse_pose(text: str, label: str) -> np.ndarray:
         values = []
     if len(values) != 7 or not all(math.isfinite(v) for v in values):
         raise ScenarioError(f"{label}: expected X,Y,Z,QW,QX,QY,QZ (7 numbers), got {text!r}")
+    if max(abs(v) for v in values[:3]) > MAX_TAG_DISTANCE_M:
+        raise ScenarioError(f"{label}: expected a position within ±{MAX_TAG_DISTANCE_M:g} m, "
+                            f"got {text!r}")
     return poses_from_columns(np.array([values]))[0]
+
+
+MAX_TAG_DISTANCE_M = 1e4
+"""Largest coordinate of a tag pose given on the command line (m), the bound of every
+length of a scenario: a finite absurd pose (x = 1e300 m) is a typing error, not a tag."""
+
+
+def check_period(period: float, duration: float) -> None:
+    """Refuse a ``--period`` that is not a positive number of seconds, or longer than the
+    log's ``duration`` (s; a resampled replay of one tick compares nothing).
+
+    Raises:
+        ScenarioError: one line naming ``--period``.
+    """
+    if not (math.isfinite(period) and period > 0):
+        raise ScenarioError(f"--period: expected a number of seconds > 0, got {period!r}")
+    if duration > 0 and period > duration:
+        raise ScenarioError(f"--period {period:g}: longer than the log ({duration:g} s "
+                            f"from the first row to the last)")
 
 
 def read_log(path: str | Path, n_sensors: int, n_cables: int) -> RecordedLog:
@@ -415,6 +437,7 @@ def run_replay(log_path: str | Path, out_dir: str | Path | None = None, *,
                 raise OutputError(f"--out {out}: already holds a replay; choose another "
                                   f"directory or pass --force to overwrite it")
     if period is not None:
+        check_period(period, float(rec.t[-1] - rec.t[0]))
         budget.check_replay(float(rec.t[-1] - rec.t[0]), period, allow_large=allow_large)
         rec = resample(rec, period)
     elif hold:

@@ -39,9 +39,9 @@ from typing import Any
 
 import numpy as np
 
-from cdprfollow.errors import CdprFollowError
+from cdprfollow.errors import CdprFollowError, ScenarioError
 from cdprfollow.files import write_text_atomic
-from cdprfollow.study import rundir
+from cdprfollow.study import budget, rundir
 from cdprfollow.study.signals import interruptible
 
 CONNECT_TIMEOUT = "10s"
@@ -49,6 +49,10 @@ CONNECT_TIMEOUT = "10s"
 
 DASK_RETRIES = 2
 """How many times a Dask run whose worker was lost is submitted again."""
+
+MAX_RUNS = 100_000
+"""Most runs (grid points × seeds) one sweep or comparison takes: about a CPU-week of the
+default scenario. A larger study is several sweeps (``--first-seed``) into other directories."""
 
 
 class SweepError(CdprFollowError, ValueError):
@@ -470,13 +474,21 @@ def run_sweep(scenario: str, grid: dict[str, list[str]], seeds: Sequence[int], o
         raise SweepError(f"--set and --grid both give {', '.join(sorted(overlap))}")
     if "simulation.seed" in grid:
         raise SweepError("--grid simulation.seed: use --seeds (and --first-seed) instead")
+    check_size(grid, len(seeds))
     points = grid_points(grid, seeds)
     ids = [p.run_id for p in points]
     if len(set(ids)) != len(ids):
         raise SweepError("the grid has repeated points")
-    # build and validate every point before anything is written or run
-    scenarios = {p.run_id: load_scenario(scenario, [*overrides, *p.overrides], seed=p.seed)
-                 for p in points}
+    # build and validate every point (fields and run limits) before anything is written or run
+    scenarios = {}
+    for p in points:
+        s = load_scenario(scenario, [*overrides, *p.overrides], seed=p.seed)
+        try:
+            budget.check(s)
+        except ScenarioError as exc:
+            raise SweepError(f"{p.run_id}: {str(exc).replace(' or pass --allow-large', '')}") \
+                from None
+        scenarios[p.run_id] = s
     meta = {"scenario": str(scenario), "overrides": list(overrides), "grid": grid,
             "scenario_sha256": _scenario_digest(load_scenario(scenario, list(overrides)))}
     with rundir.locked(Path(out)) as out_dir:
@@ -537,7 +549,10 @@ def _check_sweep_dir(out: Path, results_name: str, meta: dict[str, Any]) -> Path
     meta_path = out / (Path(results_name).stem + ".json" if results_name != "results.csv"
                        else "sweep.json")
     path = out / results_name
-    if path.exists() and meta_path.exists():
+    if rundir.holds_run(out):
+        raise SweepError(f"--out {out}: holds a run ({rundir.MARKER_NAME}); choose another "
+                         f"directory")
+    if meta_path.exists():
         try:
             old = json.loads(meta_path.read_text(encoding="utf-8"))
         except (UnicodeDecodeError, json.JSONDecodeError) as exc:
@@ -546,7 +561,7 @@ def _check_sweep_dir(out: Path, results_name: str, meta: dict[str, Any]) -> Path
         if not isinstance(old, dict):
             raise SweepError(f"--out {out}: {meta_path.name} holds no sweep description; "
                              f"move the directory away or choose another")
-        if {k: old.get(k) for k in meta} != meta:
+        if path.exists() and {k: old.get(k) for k in meta} != meta:
             what = "content of the scenario file" if all(
                 old.get(k) == meta[k] for k in meta if k != "scenario_sha256") \
                 else "scenario or grid"
@@ -562,10 +577,30 @@ def _check_sweep_dir(out: Path, results_name: str, meta: dict[str, Any]) -> Path
     return path
 
 
+def check_size(grid: dict[str, list[str]], n_seeds: int) -> int:
+    """The number of runs of ``grid`` × ``n_seeds`` seeds, within :data:`MAX_RUNS`.
+
+    Raises:
+        SweepError: more runs than :data:`MAX_RUNS`.
+    """
+    n = n_seeds * math.prod(len(v) for v in grid.values())
+    if n > MAX_RUNS:
+        raise SweepError(f"--grid and --seeds give {n:.3g} runs, more than the limit of "
+                         f"{MAX_RUNS:,} per sweep; split the study (--first-seed, other --out)")
+    return n
+
+
 def seeds_from(n: int, first: int = 0) -> list[int]:
-    """``--seeds N --first-seed F`` → [F, …, F+N−1]."""
+    """``--seeds N --first-seed F`` → [F, …, F+N−1].
+
+    Raises:
+        SweepError: N < 1, N over :data:`MAX_RUNS`, or F < 0.
+    """
     if n < 1:
         raise SweepError(f"--seeds: expected at least 1, got {n}")
+    if n > MAX_RUNS:
+        raise SweepError(f"--seeds: expected at most {MAX_RUNS:,} (the runs of one sweep), "
+                         f"got {n}")
     if first < 0:
         raise SweepError(f"--first-seed: expected ≥ 0, got {first}")
     return list(range(first, first + n))
