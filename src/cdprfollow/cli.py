@@ -235,10 +235,11 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     laws = parse_laws(args.laws) if args.laws is not None else list(LAW_NAMES)
     seeds = seeds_from(args.seeds, args.first_seed)
     out = Path(args.out)
-    log.info(f"comparing {', '.join(laws)} on {args.scenario}, seeds {seeds[0]}–{seeds[-1]} ...")
     res = run_compare(args.scenario, laws, seeds, out, overrides=args.set or (),
                       workers=args.workers, scheduler=args.scheduler,
-                      figure=not args.no_figures)
+                      figure=not args.no_figures,
+                      announce=f"comparing {', '.join(laws)} on {args.scenario}, seeds "
+                               f"{seeds[0]}–{seeds[-1]} ...")
     sw = res.sweep
     print(f"{sw.ran} runs in {sw.wall_time_s:.1f} s ({sw.skipped} already done"
           + (f", {sw.failed} failed" if sw.failed else "") + ")")
@@ -256,11 +257,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     n = check_size(grid, len(seeds))
     where = f"scheduler {args.scheduler}" if args.scheduler else \
         f"{args.workers or 'all'} local worker(s)"
-    log.info(f"sweep of {args.scenario}: {n} runs ({' × '.join(str(len(v)) for v in grid.values())}"
-             f"{' × ' if grid else ''}{len(seeds)} seeds) on {where} ...")
+    announce = (f"sweep of {args.scenario}: {n} runs "
+                f"({' × '.join(str(len(v)) for v in grid.values())}"
+                f"{' × ' if grid else ''}{len(seeds)} seeds) on {where} ...")
     sw = run_sweep(args.scenario, grid, seeds, Path(args.out), overrides=args.set or (),
                    workers=args.workers, scheduler=args.scheduler,
-                   retry_failed=args.retry_failed)
+                   retry_failed=args.retry_failed, announce=announce)
     print(f"{sw.ran} runs in {sw.wall_time_s:.1f} s ({sw.skipped} already done"
           + (f", {sw.failed} failed" if sw.failed else "") + f"); results: {sw.path}")
     return 0

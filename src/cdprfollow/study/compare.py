@@ -182,14 +182,18 @@ class ComparisonResult:
 
 def run_compare(scenario: str, laws: Sequence[str], seeds: Sequence[int], out: Path, *,
                 overrides: Sequence[str] = (), workers: int | None = None,
-                scheduler: str | None = None, figure: bool = True) -> ComparisonResult:
-    """Run every law on the same scenario and seeds; write the CSV, summary and figure."""
+                scheduler: str | None = None, figure: bool = True,
+                announce: str | None = None) -> ComparisonResult:
+    """Run every law on the same scenario and seeds; write the CSV, summary and figure.
+
+    ``announce`` is logged just before the first run (:func:`cdprfollow.study.sweep.run_sweep`).
+    """
     out = Path(out)
     if any(o.split("=", 1)[0].strip() == "task.law" for o in overrides):
         raise SweepError("--set task.law: the laws are given by --laws")
     sw = run_sweep(scenario, {"task.law": list(laws)}, seeds, out, overrides=overrides,
                    workers=workers, scheduler=scheduler, results_name="comparison.csv",
-                   label="compare")
+                   label="compare", announce=announce)
     wanted = {float(x) for x in seeds}
     rows = [r for r in load_results(sw.path, text_columns=("task.law",))
             if r.get("seed") in wanted]

@@ -26,6 +26,7 @@ import hashlib
 import io
 import itertools
 import json
+import logging
 import math
 import os
 import sys
@@ -43,6 +44,8 @@ from cdprfollow.errors import CdprFollowError, ScenarioError
 from cdprfollow.files import write_text_atomic
 from cdprfollow.study import budget, rundir
 from cdprfollow.study.signals import interruptible
+
+_log = logging.getLogger(__name__)
 
 CONNECT_TIMEOUT = "10s"
 """How long ``--scheduler`` waits for the Dask scheduler to answer."""
@@ -345,8 +348,10 @@ def _clock(seconds: float) -> str:
 
 
 def _progress(total: int, initial: int, label: str) -> _Progress:
-    """A progress line on stderr when it is a terminal; silent otherwise or when CI is set."""
-    quiet = (not sys.stderr.isatty()) or os.environ.get("CI", "").lower() in ("1", "true", "yes")
+    """A progress line on stderr when it is a terminal; silent otherwise, when CI is set or
+    under ``cdpr-follow -q`` (the ``cdprfollow`` logger set above INFO)."""
+    quiet = (not sys.stderr.isatty()) or os.environ.get("CI", "").lower() in ("1", "true", "yes") \
+        or logging.getLogger("cdprfollow").level > logging.INFO  # cdpr-follow -q
     return _Progress(total, initial, label, enabled=not quiet)
 
 
@@ -392,18 +397,29 @@ def _run_local(jobs: list[tuple[Point, dict[str, Any]]], workers: int
         pool.shutdown(wait=True)
 
 
-def _run_dask(jobs: list[tuple[Point, dict[str, Any]]], address: str
-              ) -> Iterator[tuple[Point, dict[str, Any]]]:
+def _connect_dask(address: str) -> Any:
+    """A Dask ``Client`` of the scheduler at ``address``.
+
+    Raises:
+        SweepError: Dask distributed is not installed, or the scheduler does not answer.
+    """
     try:
-        from distributed import Client, as_completed
+        from distributed import Client
     except ImportError:
         raise SweepError("--scheduler needs Dask distributed: pip install "
                          "'cdpr-follow[sweep]'") from None
     try:
-        client = Client(address, timeout=CONNECT_TIMEOUT)
+        return Client(address, timeout=CONNECT_TIMEOUT)
     except Exception as exc:  # noqa: BLE001 — a bad address or an unreachable scheduler
         raise SweepError(f"--scheduler {address}: cannot connect "
                          f"({type(exc).__name__}: {exc})".replace("\n", " ")) from None
+
+
+def _run_dask(jobs: list[tuple[Point, dict[str, Any]]], client: Any
+              ) -> Iterator[tuple[Point, dict[str, Any]]]:
+    """Run the jobs on the cluster of ``client`` (closed at the end)."""
+    from distributed import as_completed
+
     try:
         futures = {}
         for point, data in jobs:
@@ -441,7 +457,8 @@ def run_sweep(scenario: str, grid: dict[str, list[str]], seeds: Sequence[int], o
               overrides: Sequence[str] = (), workers: int | None = None,
               scheduler: str | None = None, results_name: str = "results.csv",
               retry_failed: bool = False, label: str = "sweep",
-              on_row: Callable[[Point, dict[str, Any]], None] | None = None) -> SweepSummary:
+              on_row: Callable[[Point, dict[str, Any]], None] | None = None,
+              announce: str | None = None) -> SweepSummary:
     """Run (or resume) a sweep and append each run's row to ``out / results_name``.
 
     Args:
@@ -456,6 +473,9 @@ def run_sweep(scenario: str, grid: dict[str, list[str]], seeds: Sequence[int], o
         retry_failed: run again the points whose row says ``error``.
         label: progress-bar label.
         on_row: called with each finished point and its row.
+        announce: a progress line logged (INFO) once every point is validated, the directory
+            checked and the scheduler reached, just before the first run: whatever refuses
+            the sweep is then the only line the user sees.
 
     Raises:
         ScenarioError, SweepError: on a bad grid, override or output directory (before any
@@ -497,6 +517,10 @@ def run_sweep(scenario: str, grid: dict[str, list[str]], seeds: Sequence[int], o
         skip = {rid for rid, st in done.items()
                 if st == "ok" or (st == "error" and not retry_failed)}
         jobs = [(p, scenarios[p.run_id].to_dict()) for p in points if p.run_id not in skip]
+        client = _connect_dask(scheduler) if jobs and scheduler else None
+        if announce:
+            _log.info(announce)
+        _log.debug(f"{path}: {len(points) - len(jobs)} of {len(points)} runs already done")
         writer = _ResultsWriter(path, list(grid))
         bar = _progress(len(points), len(points) - len(jobs), label)
         start = time.perf_counter()
@@ -506,8 +530,8 @@ def run_sweep(scenario: str, grid: dict[str, list[str]], seeds: Sequence[int], o
         with interruptible():
             try:
                 rows: Iterator[tuple[Point, dict[str, Any]]] = iter(())
-                if jobs and scheduler:
-                    rows = _run_dask(jobs, scheduler)
+                if client is not None:
+                    rows = _run_dask(jobs, client)
                 elif jobs:
                     rows = _run_local(jobs, workers if workers is not None
                                       else (os.cpu_count() or 1))
@@ -515,6 +539,8 @@ def run_sweep(scenario: str, grid: dict[str, list[str]], seeds: Sequence[int], o
                     full = {"run_id": point.run_id, **dict(point.values), "seed": point.seed,
                             **row}
                     writer.write(full)
+                    _log.debug(f"{point.run_id}: {row.get('status')}"
+                               + (f" ({row.get('error')})" if row.get("error") else ""))
                     failed += row.get("status") != "ok"
                     bar.update(1, failed=row.get("status") != "ok")
                     if on_row is not None:
@@ -522,6 +548,8 @@ def run_sweep(scenario: str, grid: dict[str, list[str]], seeds: Sequence[int], o
             finally:
                 writer.close()
                 bar.close()
+                if client is not None:
+                    client.close()  # also when the generator never started
     return SweepSummary(path, len(points), len(points) - len(jobs), len(jobs), failed,
                         time.perf_counter() - start)
 
