@@ -565,7 +565,7 @@ _sets = st.lists(st.tuples(_keys, _values).map(lambda kv: f"{kv[0]}={kv[1]}"),
 _SLOW = ("plant.model=mujoco", "camera.model=rendered", "plant.sensor_geometry=mujoco")
 """Values that switch to the MuJoCo plant or the rendered camera: correct but slow."""
 
-FUZZ = settings(derandomize=True, deadline=None, max_examples=30,
+FUZZ = settings(derandomize=True, deadline=None, max_examples=60,
                 suppress_health_check=[HealthCheck.function_scoped_fixture,
                                        HealthCheck.too_slow])
 
@@ -634,7 +634,7 @@ def _no_ros2() -> None:
 @pytest.mark.parametrize("command", list(_OPTIONS))
 def test_fuzz_command_lines(command, files, tmp_path_factory, capsys, monkeypatch) -> None:
     monkeypatch.setattr("cdprfollow.ros2.cli.require_ros2", _no_ros2)  # argument errors only
-    @settings(FUZZ, max_examples=12 if command in ("sweep", "compare") else 20)
+    @settings(FUZZ, max_examples=15 if command in ("sweep", "compare") else 30)
     @given(drawn=_argv(command))
     def check(drawn: list[str]) -> None:
         if command == "ros2" and drawn[:1] in (["controller"], ["sim"]) and "--help" not in \
