@@ -26,6 +26,7 @@ import hashlib
 import io
 import itertools
 import json
+import logging
 import math
 import os
 import sys
@@ -39,16 +40,22 @@ from typing import Any
 
 import numpy as np
 
-from cdprfollow.errors import CdprFollowError
+from cdprfollow.errors import CdprFollowError, ScenarioError
 from cdprfollow.files import write_text_atomic
-from cdprfollow.study import rundir
+from cdprfollow.study import budget, rundir
 from cdprfollow.study.signals import interruptible
+
+_log = logging.getLogger(__name__)
 
 CONNECT_TIMEOUT = "10s"
 """How long ``--scheduler`` waits for the Dask scheduler to answer."""
 
 DASK_RETRIES = 2
 """How many times a Dask run whose worker was lost is submitted again."""
+
+MAX_RUNS = 100_000
+"""Most runs (grid points × seeds) one sweep or comparison takes: about a CPU-week of the
+default scenario. A larger study is several sweeps (``--first-seed``) into other directories."""
 
 
 class SweepError(CdprFollowError, ValueError):
@@ -341,8 +348,10 @@ def _clock(seconds: float) -> str:
 
 
 def _progress(total: int, initial: int, label: str) -> _Progress:
-    """A progress line on stderr when it is a terminal; silent otherwise or when CI is set."""
-    quiet = (not sys.stderr.isatty()) or os.environ.get("CI", "").lower() in ("1", "true", "yes")
+    """A progress line on stderr when it is a terminal; silent otherwise, when CI is set or
+    under ``cdpr-follow -q`` (the ``cdprfollow`` logger set above INFO)."""
+    quiet = (not sys.stderr.isatty()) or os.environ.get("CI", "").lower() in ("1", "true", "yes") \
+        or logging.getLogger("cdprfollow").level > logging.INFO  # cdpr-follow -q
     return _Progress(total, initial, label, enabled=not quiet)
 
 
@@ -388,18 +397,29 @@ def _run_local(jobs: list[tuple[Point, dict[str, Any]]], workers: int
         pool.shutdown(wait=True)
 
 
-def _run_dask(jobs: list[tuple[Point, dict[str, Any]]], address: str
-              ) -> Iterator[tuple[Point, dict[str, Any]]]:
+def _connect_dask(address: str) -> Any:
+    """A Dask ``Client`` of the scheduler at ``address``.
+
+    Raises:
+        SweepError: Dask distributed is not installed, or the scheduler does not answer.
+    """
     try:
-        from distributed import Client, as_completed
+        from distributed import Client
     except ImportError:
         raise SweepError("--scheduler needs Dask distributed: pip install "
                          "'cdpr-follow[sweep]'") from None
     try:
-        client = Client(address, timeout=CONNECT_TIMEOUT)
+        return Client(address, timeout=CONNECT_TIMEOUT)
     except Exception as exc:  # noqa: BLE001 — a bad address or an unreachable scheduler
         raise SweepError(f"--scheduler {address}: cannot connect "
                          f"({type(exc).__name__}: {exc})".replace("\n", " ")) from None
+
+
+def _run_dask(jobs: list[tuple[Point, dict[str, Any]]], client: Any
+              ) -> Iterator[tuple[Point, dict[str, Any]]]:
+    """Run the jobs on the cluster of ``client`` (closed at the end)."""
+    from distributed import as_completed
+
     try:
         futures = {}
         for point, data in jobs:
@@ -437,7 +457,8 @@ def run_sweep(scenario: str, grid: dict[str, list[str]], seeds: Sequence[int], o
               overrides: Sequence[str] = (), workers: int | None = None,
               scheduler: str | None = None, results_name: str = "results.csv",
               retry_failed: bool = False, label: str = "sweep",
-              on_row: Callable[[Point, dict[str, Any]], None] | None = None) -> SweepSummary:
+              on_row: Callable[[Point, dict[str, Any]], None] | None = None,
+              announce: str | None = None) -> SweepSummary:
     """Run (or resume) a sweep and append each run's row to ``out / results_name``.
 
     Args:
@@ -452,6 +473,9 @@ def run_sweep(scenario: str, grid: dict[str, list[str]], seeds: Sequence[int], o
         retry_failed: run again the points whose row says ``error``.
         label: progress-bar label.
         on_row: called with each finished point and its row.
+        announce: a progress line logged (INFO) once every point is validated, the directory
+            checked and the scheduler reached, just before the first run: whatever refuses
+            the sweep is then the only line the user sees.
 
     Raises:
         ScenarioError, SweepError: on a bad grid, override or output directory (before any
@@ -470,13 +494,21 @@ def run_sweep(scenario: str, grid: dict[str, list[str]], seeds: Sequence[int], o
         raise SweepError(f"--set and --grid both give {', '.join(sorted(overlap))}")
     if "simulation.seed" in grid:
         raise SweepError("--grid simulation.seed: use --seeds (and --first-seed) instead")
+    check_size(grid, len(seeds))
     points = grid_points(grid, seeds)
     ids = [p.run_id for p in points]
     if len(set(ids)) != len(ids):
         raise SweepError("the grid has repeated points")
-    # build and validate every point before anything is written or run
-    scenarios = {p.run_id: load_scenario(scenario, [*overrides, *p.overrides], seed=p.seed)
-                 for p in points}
+    # build and validate every point (fields and run limits) before anything is written or run
+    scenarios = {}
+    for p in points:
+        s = load_scenario(scenario, [*overrides, *p.overrides], seed=p.seed)
+        try:
+            budget.check(s)
+        except ScenarioError as exc:
+            raise SweepError(f"{p.run_id}: {str(exc).replace(' or pass --allow-large', '')}") \
+                from None
+        scenarios[p.run_id] = s
     meta = {"scenario": str(scenario), "overrides": list(overrides), "grid": grid,
             "scenario_sha256": _scenario_digest(load_scenario(scenario, list(overrides)))}
     with rundir.locked(Path(out)) as out_dir:
@@ -485,6 +517,10 @@ def run_sweep(scenario: str, grid: dict[str, list[str]], seeds: Sequence[int], o
         skip = {rid for rid, st in done.items()
                 if st == "ok" or (st == "error" and not retry_failed)}
         jobs = [(p, scenarios[p.run_id].to_dict()) for p in points if p.run_id not in skip]
+        client = _connect_dask(scheduler) if jobs and scheduler else None
+        if announce:
+            _log.info(announce)
+        _log.debug(f"{path}: {len(points) - len(jobs)} of {len(points)} runs already done")
         writer = _ResultsWriter(path, list(grid))
         bar = _progress(len(points), len(points) - len(jobs), label)
         start = time.perf_counter()
@@ -494,8 +530,8 @@ def run_sweep(scenario: str, grid: dict[str, list[str]], seeds: Sequence[int], o
         with interruptible():
             try:
                 rows: Iterator[tuple[Point, dict[str, Any]]] = iter(())
-                if jobs and scheduler:
-                    rows = _run_dask(jobs, scheduler)
+                if client is not None:
+                    rows = _run_dask(jobs, client)
                 elif jobs:
                     rows = _run_local(jobs, workers if workers is not None
                                       else (os.cpu_count() or 1))
@@ -503,6 +539,8 @@ def run_sweep(scenario: str, grid: dict[str, list[str]], seeds: Sequence[int], o
                     full = {"run_id": point.run_id, **dict(point.values), "seed": point.seed,
                             **row}
                     writer.write(full)
+                    _log.debug(f"{point.run_id}: {row.get('status')}"
+                               + (f" ({row.get('error')})" if row.get("error") else ""))
                     failed += row.get("status") != "ok"
                     bar.update(1, failed=row.get("status") != "ok")
                     if on_row is not None:
@@ -510,6 +548,8 @@ def run_sweep(scenario: str, grid: dict[str, list[str]], seeds: Sequence[int], o
             finally:
                 writer.close()
                 bar.close()
+                if client is not None:
+                    client.close()  # also when the generator never started
     return SweepSummary(path, len(points), len(points) - len(jobs), len(jobs), failed,
                         time.perf_counter() - start)
 
@@ -537,7 +577,10 @@ def _check_sweep_dir(out: Path, results_name: str, meta: dict[str, Any]) -> Path
     meta_path = out / (Path(results_name).stem + ".json" if results_name != "results.csv"
                        else "sweep.json")
     path = out / results_name
-    if path.exists() and meta_path.exists():
+    if rundir.holds_run(out):
+        raise SweepError(f"--out {out}: holds a run ({rundir.MARKER_NAME}); choose another "
+                         f"directory")
+    if meta_path.exists():
         try:
             old = json.loads(meta_path.read_text(encoding="utf-8"))
         except (UnicodeDecodeError, json.JSONDecodeError) as exc:
@@ -546,7 +589,7 @@ def _check_sweep_dir(out: Path, results_name: str, meta: dict[str, Any]) -> Path
         if not isinstance(old, dict):
             raise SweepError(f"--out {out}: {meta_path.name} holds no sweep description; "
                              f"move the directory away or choose another")
-        if {k: old.get(k) for k in meta} != meta:
+        if path.exists() and {k: old.get(k) for k in meta} != meta:
             what = "content of the scenario file" if all(
                 old.get(k) == meta[k] for k in meta if k != "scenario_sha256") \
                 else "scenario or grid"
@@ -562,10 +605,30 @@ def _check_sweep_dir(out: Path, results_name: str, meta: dict[str, Any]) -> Path
     return path
 
 
+def check_size(grid: dict[str, list[str]], n_seeds: int) -> int:
+    """The number of runs of ``grid`` × ``n_seeds`` seeds, within :data:`MAX_RUNS`.
+
+    Raises:
+        SweepError: more runs than :data:`MAX_RUNS`.
+    """
+    n = n_seeds * math.prod(len(v) for v in grid.values())
+    if n > MAX_RUNS:
+        raise SweepError(f"--grid and --seeds give {n:.3g} runs, more than the limit of "
+                         f"{MAX_RUNS:,} per sweep; split the study (--first-seed, other --out)")
+    return n
+
+
 def seeds_from(n: int, first: int = 0) -> list[int]:
-    """``--seeds N --first-seed F`` → [F, …, F+N−1]."""
+    """``--seeds N --first-seed F`` → [F, …, F+N−1].
+
+    Raises:
+        SweepError: N < 1, N over :data:`MAX_RUNS`, or F < 0.
+    """
     if n < 1:
         raise SweepError(f"--seeds: expected at least 1, got {n}")
+    if n > MAX_RUNS:
+        raise SweepError(f"--seeds: expected at most {MAX_RUNS:,} (the runs of one sweep), "
+                         f"got {n}")
     if first < 0:
         raise SweepError(f"--first-seed: expected ≥ 0, got {first}")
     return list(range(first, first + n))
