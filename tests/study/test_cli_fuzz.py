@@ -296,9 +296,7 @@ TABLE = [
     row(ERROR, "run", *O, *RUN, "--set", "task.gain_ratio=inf"),
     row(ERROR, "run", *O, *RUN, "--set", "task.gain_ratio=-inf"),
     row(ERROR, "run", *O, *RUN, "--set", "task.gain_ratio=-1"),
-    xfail("study/scenario.py: task.gain_ratio has no upper bound; numpy RuntimeWarnings "
-          "(control/laws.py) reach stderr and the run exits 0",
-          "run", *O, *RUN, "--set", "task.gain_ratio=1e308"),
+    row(ERROR, "run", *O, *RUN, "--set", "task.gain_ratio=1e308"),
     row(ERROR, "run", *O, *RUN, "--set", "task.desired_distance=nan"),
     row(ERROR, "run", *O, *RUN, "--set", "task.desired_distance=0"),
     row(ERROR, "run", *O, *RUN, "--set", "task.desired_distance=1e-300"),
@@ -312,8 +310,7 @@ TABLE = [
     row(ERROR, "run", *O, *RUN, "--set", "simulation.duration=nan"),
     row(ERROR, "run", *O, *RUN, "--set", "simulation.duration=-1"),
     row(ERROR, "run", *O, *RUN, "--set", "simulation.seed=-1"),
-    xfail("study/scenario.py _convert: float(value) of a 400-digit int raises OverflowError",
-          "run", *O, *RUN, "--set", "simulation.seed=" + "9" * 400),
+    row(OK, "run", *O, *RUN, "--set", "simulation.seed=" + "9" * 400),  # SeedSequence takes it
     row(ERROR, "run", *O, *RUN, "--set", "initial.position=[nan,0.37,0.25]"),
     row(ERROR, "run", *O, *RUN, "--set", "initial.position=[0.6,0.37,-1e300]"),
     row(ERROR, "run", *O, *RUN, "--set", "tags.start.xy=[1e300,0.3]"),
@@ -345,9 +342,8 @@ TABLE = [
     row(ERROR, "run", *O, *RUN, "--set", "camera.period=1e-9"),
     row(ERROR, "run", *O, *RUN, "--set", "safety.preflight_spacing=1e-9"),
     row(OK, "run", *O, *RUN, "--set", "plant.physics_period=1e-12"),  # unused by elastic
-    xfail("study/budget.py does not count the MuJoCo physics steps: nstep=1e10 reaches "
-          "mujoco.mj_step and raises TypeError",
-          "run", *O, *RUN, "--set", "plant.model=mujoco", "--set", "plant.physics_period=1e-12"),
+    row(ERROR, "run", *O, *RUN, "--set", "plant.model=mujoco",
+        "--set", "plant.physics_period=1e-12"),
     # ---- run: scenario files
     row(ERROR, "run", "@binary_toml@", *O, *RUN),
     row(ERROR, "run", "@truncated_toml@", *O, *RUN),

@@ -27,6 +27,7 @@ LIMITS = {
     "camera_samples": 5_000_000,
     "waypoints": 2_000_000,
     "preflight_waypoints": 200_000,
+    "physics_steps": 50_000_000,
     "log_bytes": 1_000_000_000,
 }
 """Largest count of each kind a run may need without ``allow_large``."""
@@ -46,6 +47,7 @@ class Budget:
     camera_samples: int
     waypoints: int
     preflight_waypoints: int
+    physics_steps: int
     log_bytes: int
 
     def exceeded(self) -> list[tuple[str, int, int]]:
@@ -78,6 +80,8 @@ def estimate(s: Any, n_cables: int = 8) -> Budget:
         waypoints=_count(max(duration - s.trajectory.start_time, 0.0),
                          s.trajectory.waypoint_period),
         preflight_waypoints=7 * _count(path, s.safety.preflight_spacing),
+        physics_steps=(_count(duration, s.plant.physics_period)
+                       if s.plant.model == "mujoco" else 0),
         log_bytes=ticks * columns * _BYTES_PER_CELL,
     )
 
@@ -88,6 +92,7 @@ _FIELDS = {
     "camera_samples": ("simulation.duration / camera.period", "camera frames"),
     "waypoints": ("simulation.duration / trajectory.waypoint_period", "waypoints"),
     "preflight_waypoints": ("safety.preflight_spacing", "pre-flight waypoints"),
+    "physics_steps": ("simulation.duration / plant.physics_period", "MuJoCo physics steps"),
     "log_bytes": ("simulation.duration / control.period", "bytes of log"),
 }
 

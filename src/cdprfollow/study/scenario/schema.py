@@ -240,8 +240,9 @@ class TaskConfig:
     settling_band: float = _f(0.02, "1", "settling band, a fraction of the initial error (2 % "
                               "of ≈ 55 mm ≈ 1.1 mm, five times the reading noise)", "chosen",
                               minimum=0.0, exclusive_minimum=True, maximum=0.5)
-    gain_ratio: float = _f(1.0, "1", "r_λ = λ2/λ1 (eq. 23)", "chosen", minimum=0.0,
-                           exclusive_minimum=True)
+    gain_ratio: float = _f(1.0, "1", "r_λ = λ2/λ1 (eq. 23); at most 100 (a pose task 100× "
+                           "faster than the distance task would no longer be secondary)",
+                           "chosen", minimum=0.0, exclusive_minimum=True, maximum=100.0)
     interaction: Literal["constant", "full"] = _f(
         "constant", "-", "distance interaction matrix: the paper's constant eq. (4), or the full "
         "sign-corrected form with normals estimated online", "paper")

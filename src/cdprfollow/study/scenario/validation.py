@@ -44,7 +44,13 @@ def _convert(value: Any, tp: Any, path: str, meta: dict[str, Any]) -> Any:
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ScenarioError(f"{path}: expected an integer, got {_describe(value)}")
-        _check_range(float(value), path, meta)
+        if abs(value) <= 2 ** 53:
+            _check_range(float(value), path, meta)
+        else:  # beyond a float's exact range (a long seed): compare as integers
+            lo, hi = meta.get("minimum"), meta.get("maximum")
+            if (lo is not None and value < lo) or (hi is not None and value > hi):
+                raise ScenarioError(f"{path}: expected a value in [{lo}, {hi}], got an "
+                                    f"integer of {len(str(abs(value)))} digits")
         return value
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
