@@ -15,6 +15,7 @@ import argparse
 import logging
 import math
 import sys
+from typing import Any
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -305,19 +306,8 @@ def _add_verbosity(p: argparse.ArgumentParser, default: object) -> None:
                        help="also print debug lines (scenario, run budget, directories)")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser (exposed for documentation and tests)."""
-    parser = argparse.ArgumentParser(
-        prog="cdpr-follow",
-        description="Constant distance and orientation following of an unknown surface with a "
-                    "cable-driven parallel robot (Rousseau et al., ICRA 2023): simulate, run and "
-                    "study the GPM controller.",
-        epilog="Results go to stdout; progress and notes to stderr (-q: none, -v: also debug "
-               "lines); an error is one line 'cdpr-follow: error: …' on stderr, exit status 2.")
-    parser.add_argument("--version", action="version", version=f"cdpr-follow {__version__}")
-    _add_verbosity(parser, None)
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-
+def _add_run_parser(sub: Any) -> None:
+    """The ``run`` subcommand."""
     run = sub.add_parser("run", help="run a scenario and write its log, metrics, figures, report",
                          description="Run a scenario (default: the paper's experiment) and write "
                                      "log.csv, events.csv (the controller's fault events), "
@@ -361,6 +351,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="live pacing: simulated seconds per second (default 1)")
     run.set_defaults(func=_cmd_run)
 
+
+def _add_replay_parser(sub: Any) -> None:
+    """The ``replay`` subcommand."""
     rp = sub.add_parser("replay", help="feed a log's measurements through a controller",
                         description="Feed the measurements recorded in a log (a run's log.csv "
                                     "or directory, or a robot's CSV in the format of "
@@ -394,12 +387,18 @@ def build_parser() -> argparse.ArgumentParser:
                     help="write commands.csv and replay.json only")
     rp.set_defaults(func=_cmd_replay)
 
+
+def _add_scenarios_parser(sub: Any) -> None:
+    """The ``scenarios`` subcommand."""
     sc = sub.add_parser("scenarios", help="list the built-in scenarios",
                         description="List the built-in scenarios.")
     sc.add_argument("--doc", action="store_true",
                     help="print the reference of every scenario field (Markdown)")
     sc.set_defaults(func=_cmd_scenarios)
 
+
+def _add_compare_parser(sub: Any) -> None:
+    """The ``compare`` subcommand."""
     cmp_ = sub.add_parser("compare", help="run several fusion laws on the same scenario and seeds",
                           description="Run every law on the same scenario and seeds; write "
                                       "comparison.csv (one row per law and seed), summary.md "
@@ -417,6 +416,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_parallel_options(cmp_)
     cmp_.set_defaults(func=_cmd_compare)
 
+
+def _add_sweep_parser(sub: Any) -> None:
+    """The ``sweep`` subcommand."""
     sw = sub.add_parser("sweep", help="Monte Carlo over a grid of overrides and seeds",
                         description="Run the Cartesian product of the --grid values and the "
                                     "seeds; append one row per run to DIR/results.csv. Rerun the "
@@ -433,6 +435,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_parallel_options(sw)
     sw.set_defaults(func=_cmd_sweep)
 
+
+def _add_camera_accuracy_parser(sub: Any) -> None:
+    """The ``camera-accuracy`` subcommand."""
     ca = sub.add_parser("camera-accuracy",
                         help="tag pose errors of the camera models against distance and angle",
                         description="Measure the tag pose errors (bias and spread per camera "
@@ -453,6 +458,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="override a scenario field (e.g. camera.error_scale=2)")
     ca.set_defaults(func=_cmd_camera_accuracy)
 
+
+def _add_ros2_parser(sub: Any) -> None:
+    """The ``ros2`` subcommand."""
     r2 = sub.add_parser("ros2", add_help=False,
                         help="run the ROS 2 controller node or simulated robot node (extra "
                              "ros2; see docs/ros2.md)",
@@ -460,6 +468,27 @@ def build_parser() -> argparse.ArgumentParser:
                                     "[--ros-args ...]")
     r2.add_argument("ros2_args", nargs=argparse.REMAINDER)
     r2.set_defaults(func=_cmd_ros2)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser (exposed for documentation and tests)."""
+    parser = argparse.ArgumentParser(
+        prog="cdpr-follow",
+        description="Constant distance and orientation following of an unknown surface with a "
+                    "cable-driven parallel robot (Rousseau et al., ICRA 2023): simulate, run and "
+                    "study the GPM controller.",
+        epilog="Results go to stdout; progress and notes to stderr (-q: none, -v: also debug "
+               "lines); an error is one line 'cdpr-follow: error: …' on stderr, exit status 2.")
+    parser.add_argument("--version", action="version", version=f"cdpr-follow {__version__}")
+    _add_verbosity(parser, None)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    _add_run_parser(sub)
+    _add_replay_parser(sub)
+    _add_scenarios_parser(sub)
+    _add_compare_parser(sub)
+    _add_sweep_parser(sub)
+    _add_camera_accuracy_parser(sub)
+    _add_ros2_parser(sub)
     for name, command in sub.choices.items():
         if name != "ros2":
             _add_verbosity(command, argparse.SUPPRESS)
