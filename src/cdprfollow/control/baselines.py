@@ -155,6 +155,8 @@ def ivw_features(e1: ArrayLike, e2: ArrayLike, rotation: ArrayLike, sensor_posit
     e1 = np.asarray(e1, dtype=float)
     e2 = np.asarray(e2, dtype=float)
     r = np.asarray(rotation, dtype=float)
+    w_d = np.asarray(w_d, dtype=float)
+    w_v = np.asarray(w_v, dtype=float)
     m = shared_distance_matrix(sensor_positions)
     g = np.linalg.pinv(m)                                  # 3×n, M full column rank
     delta_d = g @ e1

@@ -174,7 +174,7 @@ def _lower_inverse(g: Array) -> Array:
 
 
 def _gpm_batch_orthogonal(j1: Array, v1: Array, j2: Array, v2: Array, lam: Array,
-                          ratio: Array, rtol: float) -> tuple[Array, Array]:
+                          ratio: Array, rtol: float) -> tuple[Array, NDArray[np.bool_]]:
     """Fast path of :func:`gpm_velocity_batch`: ``(l̇ (B, m), certified (B,))``."""
     eps = np.finfo(np.float64).eps
     # Batch-last layout: every operation runs over contiguous length-B vectors.

@@ -84,8 +84,8 @@ def check_line(robot: Cdpr, start: np.ndarray, goal: np.ndarray, rotation: np.nd
     worst = math.inf
     checked = 0
     for index, pose in enumerate(poses):
-        k, d = divmod(index, len(offsets))
-        d = offsets[d]
+        k, j = divmod(index, len(offsets))
+        d = offsets[j]
         checked += 1
         if math.isfinite(margins[index]) and margins[index] >= tension_margin - 1e-9:
             worst = min(worst, float(margins[index]))

@@ -514,7 +514,7 @@ class PoseTask(_ComputeParts):
             t = _pose("PoseTask.evaluate", "pose", pose)
             td = _pose("PoseTask.evaluate", "desired_pose", desired_pose)
         else:
-            a, t, td = a_pinv, pose, desired_pose
+            a, t, td = np.asarray(a_pinv), np.asarray(pose), np.asarray(desired_pose)
         theta_u = spatial.so3_log(td[:3, :3].T @ t[:3, :3])
         e2 = np.concatenate((t[:3, 3] - td[:3, 3], theta_u))
         j2 = np.empty((6, a.shape[1]))

@@ -32,6 +32,7 @@ tensions) over :mod:`cdprfollow.model.tensions`.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -80,9 +81,9 @@ def _check_distinct(name: str, pts: Array) -> None:
     diff = pts[:, None, :] - pts[None, :, :]
     dist = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
     dist[np.diag_indices(len(pts))] = np.inf
-    i, j = np.unravel_index(int(np.argmin(dist)), dist.shape)
+    i, j = (int(k) for k in np.unravel_index(int(np.argmin(dist)), dist.shape))
     if dist[i, j] < _COINCIDENT_M:
-        i, j = sorted((int(i), int(j)))
+        i, j = sorted((i, j))
         raise ModelError(
             f"Cdpr.{name}: cables {i + 1} and {j + 1} share the point {pts[i].tolist()} "
             f"(closer than {_COINCIDENT_M} m); give each cable its own point"
@@ -152,11 +153,11 @@ def _check_tension_limits(tension_min: float, tension_max: float) -> tuple[float
     return tmin, tmax
 
 
-def _check_platform_size(value: object) -> tuple[float, float, float] | None:
+def _check_platform_size(value: Iterable[float] | None) -> tuple[float, float, float] | None:
     if value is None:
         return None
     try:
-        size = tuple(float(v) for v in value)  # type: ignore[attr-defined]
+        size = tuple(float(v) for v in value)
     except (TypeError, ValueError) as exc:
         raise ModelError(
             f"Cdpr.platform_size: expected three lengths (m) or None, got {value!r}"
@@ -165,7 +166,7 @@ def _check_platform_size(value: object) -> tuple[float, float, float] | None:
         raise ModelError(
             f"Cdpr.platform_size: expected three finite lengths > 0 (m), got {value!r}"
         )
-    return size  # type: ignore[return-value]
+    return size
 
 
 def _least_squares(a: Array, b: Array) -> Array:
@@ -201,15 +202,22 @@ class Cdpr:
     field is equal (arrays element-wise); they are not hashable.
     """
 
-    exit_points: np.ndarray
-    anchors: np.ndarray
+    exit_points: Array
+    anchors: Array
     mass: float
-    center_of_mass: np.ndarray
-    stiffness: np.ndarray
+    center_of_mass: Array
+    stiffness: Array
     tension_min: float = 0.0
     tension_max: float = 80.0
-    gravity: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -9.81]))
+    gravity: Array = field(default_factory=lambda: np.array([0.0, 0.0, -9.81]))
     platform_size: tuple[float, float, float] | None = None
+    # Derived constants of the hot paths, set by __post_init__ (not constructor arguments).
+    _statics: statics.ElasticModel = field(init=False, repr=False, compare=False)
+    _weight_w: Array = field(init=False, repr=False, compare=False)
+    _weight: float = field(init=False, repr=False, compare=False)
+    _com_skew: Array = field(init=False, repr=False, compare=False)
+    _row_map: Array = field(init=False, repr=False, compare=False)
+    _radius: float = field(init=False, repr=False, compare=False)
 
     # ------------------------------------------------------------------ construction
 

@@ -130,7 +130,7 @@ def acrobot(mass: float = 2.5, stiffness: float = 20000.0) -> Cdpr:
         anchors=caspr_to_platform(ACROBOT_CASPR_PLATFORM_POINTS),
         mass=mass,
         center_of_mass=np.array([0.0, 0.0, -0.5 * ACROBOT_PLATFORM_SIZE[2]]),
-        stiffness=stiffness,
+        stiffness=np.full(len(ACROBOT_EXIT_POINTS), stiffness),
         tension_min=0.0,
         tension_max=80.0,
         platform_size=ACROBOT_PLATFORM_SIZE,

@@ -356,7 +356,8 @@ def _line_search(model: ElasticModel, pose: Array, l0: Array, k: Array, w: Array
     side, else on an Armijo decrease of the potential energy, or of the merit once the
     energy change is below its round-off.
     """
-    energy = e_scale = None
+    energy: float | None = None  # V at ``pose`` and its round-off, computed on first need
+    e_scale = 0.0
     for _ in range(30):
         pose1 = spatial.exp_step(pose, step)
         w1, state1 = evaluate(model, pose1, l0, k)

@@ -133,7 +133,7 @@ def vertex_tension_margins(a: np.ndarray, g: np.ndarray, tension_min: float,
     return margins, tensions
 
 
-def _solve_vertices(gs: Array, hs: Array) -> tuple[Array, Array]:
+def _solve_vertices(gs: Array, hs: Array) -> tuple[Array, NDArray[np.bool_]]:
     """Solve every candidate vertex system ``gs x = hs`` at once.
 
     Args:
@@ -154,7 +154,8 @@ def _solve_vertices(gs: Array, hs: Array) -> tuple[Array, Array]:
         return x, ok
     ok = np.abs(np.linalg.det(gs)) > 1e-12
     gs = np.where(ok[..., None, None], gs, np.eye(gs.shape[-1]))   # keep the batch solvable
-    return np.linalg.solve(gs, hs[..., None])[..., 0], ok
+    x = np.asarray(np.linalg.solve(gs, hs[..., None])[..., 0], dtype=np.float64)  # no copy
+    return x, ok
 
 
 # ---------------------------------------------------------------------------- feasibility

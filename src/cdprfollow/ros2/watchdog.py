@@ -100,8 +100,7 @@ class CommandWatchdog:
             (the cable velocities to publish (m/s), events for the log).
         """
         events: list[str] = []
-        ok = healthy and command is not None and bool(np.isfinite(command).all())
-        if ok:
+        if healthy and command is not None and bool(np.isfinite(command).all()):
             target, _ = saturate(command, self.max_velocity)
             if self.stopping:
                 events.append("watchdog: inputs fresh again, control resumes (ramped)")

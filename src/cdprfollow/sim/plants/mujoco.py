@@ -188,7 +188,8 @@ def build_mjcf(robot: Cdpr, pose: np.ndarray, *, physics_dt: float,
         f'gaintype="affine" gainprm="0 {-ea[i]:.17g} {-ea[i] * damping_time:.17g}" '
         f'biastype="affine" biasprm="{ea[i]:.17g} 0 0" forcelimited="true" '
         f'forcerange="{-tension_limit:.17g} 0" ctrllimited="false"/>' for i in range(m))
-    geoms, assets = ([], [])
+    geoms: list[str] = []
+    assets: list[str] = []
     if surface is not None:
         xy = robot.exit_points[:, :2]
         bounds = (float(xy[:, 0].min()) - _WORKSPACE_MARGIN, float(xy[:, 0].max())

@@ -62,6 +62,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields, replace
 from types import MappingProxyType
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -125,7 +126,7 @@ def look_at(eye: ArrayLike, target: ArrayLike, up: ArrayLike = (0.0, 0.0, 1.0)) 
     z = z / nz
     x = np.cross(z, u)
     nx = np.linalg.norm(x)
-    if nx < 1e-9 * max(np.linalg.norm(u), 1e-300):
+    if nx < 1e-9 * max(float(np.linalg.norm(u)), 1e-300):
         raise ModelError(
             f"look_at: the viewing direction {z.tolist()} is parallel to up={u.tolist()}; "
             "give another up vector"
@@ -332,7 +333,8 @@ class CameraSpec:
                 f"CameraSpec.only: unknown error field(s) {unknown}; expected some of "
                 f"{sorted(known)}"
             )
-        return replace(self, **{n: (getattr(self, n) if n in names else 0.0) for n in known})
+        changes: dict[str, Any] = {n: (getattr(self, n) if n in names else 0.0) for n in known}
+        return replace(self, **changes)
 
 
 @dataclass(frozen=True, eq=False)

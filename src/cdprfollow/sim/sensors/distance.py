@@ -244,7 +244,7 @@ class DistanceSensorArray:
                 "DistanceSensorArray: the sensor positions are collinear (seen along the beam "
                 "axis); place at least three of them on a triangle"
             )
-        n = pos.shape[0]
+        n = int(pos.shape[0])
         if calibration_offsets is None:
             offsets = rng.normal(0.0, spec.calibration_std, n)
         else:

@@ -120,8 +120,9 @@ def tag_bitmap(tag_id: int) -> NDArray[np.uint8]:
     """The 36h11 bitmap of ``tag_id`` with its white border, 80 × 80 px (8 px a cell)."""
     dictionary = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
     inner = cv2.aruco.generateImageMarker(dictionary, tag_id, _CELLS_BLACK * _PX_PER_CELL)
-    return cv2.copyMakeBorder(inner, _PX_PER_CELL, _PX_PER_CELL, _PX_PER_CELL, _PX_PER_CELL,
-                              cv2.BORDER_CONSTANT, value=255)
+    bordered = cv2.copyMakeBorder(inner, _PX_PER_CELL, _PX_PER_CELL, _PX_PER_CELL, _PX_PER_CELL,
+                                  cv2.BORDER_CONSTANT, value=255)
+    return np.asarray(bordered, dtype=np.uint8)  # already uint8: no copy
 
 
 def _square(side: float) -> Array:
@@ -281,7 +282,7 @@ class RenderedCamera:
         img, _ = cv2.projectPoints(corners_c, np.zeros(3), np.zeros(3), self.k_true,
                                    self.dist_true)
         hull = cv2.convexHull(np.round(img.reshape(-1, 2) * 16.0).astype(np.int32))
-        return float(corners_c[:, 2].mean()), hull
+        return float(corners_c[:, 2].mean()), np.asarray(hull, dtype=np.int32)  # no copy
 
     def render(self, true_tag_poses: Mapping[str, ArrayLike]) -> NDArray[np.uint8]:
         """A grayscale frame (H × W, uint8) of the tags at their true poses, and of the
@@ -290,10 +291,11 @@ class RenderedCamera:
         frame = np.full((spec.height, spec.width), float(r.background), dtype=np.float32)
         poses = self._true_poses(true_tag_poses)
         cos_max = math.cos(spec.max_view_angle)
-        order = []
+        order: list[tuple[float, str]] = []  # (depth, tag name or "" for the platform box)
+        in_camera: dict[str, Array] = {}  # ᶜT_t of the tags to draw
         box_depth = self._platform_box(true_tag_poses)
         if box_depth is not None:
-            order.append((box_depth[0], "", box_depth[1]))
+            order.append((box_depth[0], ""))
         for name, pose in poses.items():
             t_ct = self._cw @ pose
             to_cam = -t_ct[:3, 3]
@@ -304,11 +306,14 @@ class RenderedCamera:
                 continue  # facing away or edge-on
             if name == self._platform_tag and box_depth is not None:
                 depth = min(depth, box_depth[0] - 1e-6)  # on the box's face: drawn over it
-            order.append((depth, name, t_ct))
-        for _, name, t_ct in sorted(order, key=lambda o: o[0], reverse=True):  # far first
+            order.append((depth, name))
+            in_camera[name] = t_ct
+        for _, name in sorted(order, key=lambda o: o[0], reverse=True):  # far first
             if not name:
-                cv2.fillConvexPoly(frame, t_ct, float(r.platform_gray), cv2.LINE_8, 4)
+                assert box_depth is not None  # "" is queued only with the box
+                cv2.fillConvexPoly(frame, box_depth[1], float(r.platform_gray), cv2.LINE_8, 4)
                 continue
+            t_ct = in_camera[name]
             side = self._printed[name] * _CELLS_TOTAL / _CELLS_BLACK
             corners = _square(side)
             rvec, _ = cv2.Rodrigues(t_ct[:3, :3])
@@ -333,16 +338,19 @@ class RenderedCamera:
             mask = cv2.warpPerspective(self._opaque, h, size_ss,
                                        flags=cv2.INTER_LINEAR).astype(np.float32)
             size = (x1 - x0, y1 - y0)
-            patch = cv2.resize(patch * mask, size, interpolation=cv2.INTER_AREA)
+            patch = np.asarray(cv2.resize(patch * mask, size, interpolation=cv2.INTER_AREA),
+                               dtype=np.float32)  # already float32: no copy
             alpha = cv2.resize(mask, size, interpolation=cv2.INTER_AREA)
             roi = frame[y0:y1, x0:x1]
             roi[:] = roi * (1.0 - alpha) + patch
         if r.exposure != 1.0:
             frame *= r.exposure
         if r.blur_sigma > 0.0:
-            frame = cv2.GaussianBlur(frame, (0, 0), r.blur_sigma)
+            frame = np.asarray(cv2.GaussianBlur(frame, (0, 0), r.blur_sigma),
+                               dtype=np.float32)  # already float32: no copy
         if r.noise_std > 0.0:
-            cv2.randn(self._noise, 0.0, r.noise_std)
+            # cv2's stubs type mean and stddev as arrays; randn takes scalars too.
+            cv2.randn(self._noise, 0.0, r.noise_std)  # type: ignore[call-overload]
             frame += self._noise
         return np.clip(frame, 0, 255).astype(np.uint8)
 
@@ -426,4 +434,4 @@ class RenderedCamera:
             cv2.circle(img, tuple(int(v) for v in c[0]), 2, (0, 0, 255), -1)
             cv2.putText(img, name, (int(c[:, 0].min()), int(c[:, 1].min()) - 4),
                         cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 120, 255), 1, cv2.LINE_AA)
-        return img
+        return np.asarray(img, dtype=np.uint8)  # already uint8: no copy

@@ -43,7 +43,7 @@ class Plane(Surface):
         if abs(n[2]) < 1e-9:
             raise ModelError(
                 f"Plane: normal must not be horizontal (a vertical plane is not a height field "
-                f"z = h(x, y)), got {tuple(float(v) for v in normal)}"
+                f"z = h(x, y)), got {tuple(np.asarray(normal, dtype=float).tolist())}"
             )
         if n[2] < 0.0:
             n = -n
@@ -144,7 +144,8 @@ class CylinderPatch(Surface):
         if abs(a[2]) > 1e-9:
             raise ModelError(
                 "CylinderPatch: axis_direction must be horizontal (z component 0) for the patch "
-                f"to be a height field, got {tuple(float(v) for v in axis_direction)}"
+                "to be a height field, got "
+                f"{tuple(np.asarray(axis_direction, dtype=float).tolist())}"
             )
         a[2] = 0.0
         a /= np.linalg.norm(a)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 from scipy.interpolate import RectBivariateSpline
 
 from cdprfollow.errors import ModelError
@@ -103,7 +103,7 @@ class HeightMap(Surface):
     def _bounds_xy(self) -> tuple[float, float, float, float]:
         return (float(self.x[0]), float(self.x[-1]), float(self.y[0]), float(self.y[-1]))
 
-    def _inside(self, x: Array, y: Array) -> Array:
+    def _inside(self, x: Array, y: Array) -> NDArray[np.bool_]:
         return (x >= self.x[0]) & (x <= self.x[-1]) & (y >= self.y[0]) & (y <= self.y[-1])
 
     def _ev(self, x: Array, y: Array, dx: int = 0, dy: int = 0) -> Array:

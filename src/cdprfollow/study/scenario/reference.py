@@ -16,12 +16,14 @@ def _rows(cls: type, prefix: str, instance: Any) -> list[tuple[str, str, str, st
     for f in dataclasses.fields(cls):
         path = f"{prefix}{f.name}"
         value = getattr(instance, f.name)
-        if dataclasses.is_dataclass(hints[f.name]):
-            rows.extend(_rows(hints[f.name], path + ".", value))
+        hint = hints[f.name]
+        if isinstance(hint, type) and dataclasses.is_dataclass(hint):  # a section
+            rows.extend(_rows(hint, path + ".", value))
             continue
         meta = f.metadata
-        item = typing.get_args(hints[f.name])
-        if typing.get_origin(hints[f.name]) is list and item and dataclasses.is_dataclass(item[0]):
+        item = typing.get_args(hint)
+        if (typing.get_origin(hint) is list and item and isinstance(item[0], type)
+                and dataclasses.is_dataclass(item[0])):  # a list of sections
             rows.append((path, str(value), "-", meta.get("provenance", ""), meta.get("doc", "")))
             rows.extend(_rows(item[0], path + "[].", item[0]()))
             continue
@@ -32,8 +34,8 @@ def _rows(cls: type, prefix: str, instance: Any) -> list[tuple[str, str, str, st
         else:
             shown = str(value)
         rows.append((path, shown, meta.get("unit", "-"), meta.get("provenance", ""),
-                     meta.get("doc", "") + (f" ({_type_name(hints[f.name])})"
-                                            if typing.get_origin(hints[f.name]) is Literal else "")))
+                     meta.get("doc", "") + (f" ({_type_name(hint)})"
+                                            if typing.get_origin(hint) is Literal else "")))
     return rows
 
 

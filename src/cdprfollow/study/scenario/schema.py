@@ -245,6 +245,7 @@ class TaskConfig:
     interaction: Literal["constant", "full"] = _f(
         "constant", "-", "distance interaction matrix: the paper's constant eq. (4), or the full "
         "sign-corrected form with normals estimated online", "paper")
+    # A Literal of the law registry's names (built at import time): mypy cannot evaluate it.
     law: Literal[LAW_NAMES] = _f(  # type: ignore[valid-type]
         "gpm", "-", "fusion law: `gpm` eq. (24); baselines (cdprfollow.control.baselines): "
         "`gpm-classic` classic gradient projection, `pbvs` the camera alone, `ivw` feature-level "

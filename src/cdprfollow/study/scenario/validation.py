@@ -58,7 +58,7 @@ def _convert(value: Any, tp: Any, path: str, meta: dict[str, Any]) -> Any:
         if not isinstance(value, str):
             raise ScenarioError(f"{path}: expected a string, got {_describe(value)}")
         return value
-    if dataclasses.is_dataclass(tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):  # a section's class
         if not isinstance(value, dict):
             raise ScenarioError(f"{path}: expected a table (section), got {_describe(value)}")
         return _build(tp, value, path)
