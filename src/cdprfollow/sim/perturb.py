@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 from cdprfollow.errors import ModelError
+from cdprfollow.sim.rng import require_generator
 from cdprfollow.model.cdpr import Cdpr
 
 
@@ -48,11 +49,7 @@ def perturbed_robot(
     Raises:
         ModelError: ``rng`` not a numpy Generator, or a σ negative or not finite.
     """
-    if not isinstance(rng, np.random.Generator):
-        raise ModelError(
-            "perturbed_robot: rng must be a numpy Generator "
-            f"(np.random.default_rng(seed)), got {type(rng).__name__}"
-        )
+    require_generator("perturbed_robot", rng)
     stds = {"exit_point_std": exit_point_std, "anchor_std": anchor_std,
             "stiffness_rel_std": stiffness_rel_std}
     for name, val in stds.items():

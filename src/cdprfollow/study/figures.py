@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from collections.abc import Callable
 from typing import Any
 
 import matplotlib
@@ -68,13 +69,23 @@ def fig6_distance_error(log: RunLog, metrics: dict[str, Any], path_start: float,
     return _save(fig, out)
 
 
+_XYZ_COLOURS = {"x": "tab:blue", "y": "tab:orange", "z": "tab:green"}
+
+
+def _plot_xyz(ax: Any, t: np.ndarray, values: Callable[[str], np.ndarray],
+              label: Callable[[str], str], **style: Any) -> None:
+    """One line per axis x, y, z (blue, orange, green): ``values(k)`` labelled ``label(k)``."""
+    for k, colour in _XYZ_COLOURS.items():
+        ax.plot(t, values(k), color=colour, label=label(k), **style)
+
+
 def fig7a_vision_position(log: RunLog, metrics: dict[str, Any], path_start: float,
                           out: Path) -> Path:
     """Paper Fig. 7a: platform position in F_t as the camera sees it."""
     t = log["t"]
     fig, ax = plt.subplots(figsize=(7, 3.6))
-    for k, c in zip("xyz", ("tab:blue", "tab:orange", "tab:green")):
-        ax.plot(t, log[f"vis_{k}"] * 1e3, color=c, lw=1.1, label=f"${{}}^t{k}_p$ (camera)")
+    _plot_xyz(ax, t, lambda k: log[f"vis_{k}"] * 1e3, lambda k: f"${{}}^t{k}_p$ (camera)",
+              lw=1.1)
     _finish_time_axes(ax, metrics, path_start, "position in $F_t$ (mm)",
                       "Fig. 7a — platform position in the target frame, camera estimate", 8)
     return _save(fig, out)
@@ -85,8 +96,8 @@ def fig7b_vision_rotation(log: RunLog, metrics: dict[str, Any], path_start: floa
     """Paper Fig. 7b: θu of the platform relative to the desired pose, camera estimate."""
     t = log["t"]
     fig, ax = plt.subplots(figsize=(7, 3.6))
-    for k, c in zip("xyz", ("tab:blue", "tab:orange", "tab:green")):
-        ax.plot(t, np.degrees(log[f"vis_tu{k}"]), color=c, lw=1.1, label=f"$\\theta u_{k}$")
+    _plot_xyz(ax, t, lambda k: np.degrees(log[f"vis_tu{k}"]), lambda k: f"$\\theta u_{k}$",
+              lw=1.1)
     ax.axhline(0, color="k", lw=0.6)
     _finish_time_axes(ax, metrics, path_start, "θu (deg)",
                       "Fig. 7b — platform rotation (axis-angle) in the target frame, camera", 8)
@@ -98,10 +109,9 @@ def fig8_ground_truth(log: RunLog, metrics: dict[str, Any], path_start: float,
     """Paper Fig. 8: true platform position in the true F_t (solid) and the camera's (dashed)."""
     t = log["t"]
     fig, ax = plt.subplots(figsize=(7, 3.6))
-    for k, c in zip("xyz", ("tab:blue", "tab:orange", "tab:green")):
-        ax.plot(t, log[f"gt_{k}"] * 1e3, color=c, lw=1.3, label=f"${{}}^t{k}_p$ truth")
-        ax.plot(t, log[f"vis_{k}"] * 1e3, color=c, lw=0.8, ls="--", alpha=0.7,
-                label=f"${{}}^t{k}_p$ camera")
+    _plot_xyz(ax, t, lambda k: log[f"gt_{k}"] * 1e3, lambda k: f"${{}}^t{k}_p$ truth", lw=1.3)
+    _plot_xyz(ax, t, lambda k: log[f"vis_{k}"] * 1e3, lambda k: f"${{}}^t{k}_p$ camera",
+              lw=0.8, ls="--", alpha=0.7)
     _events(ax, metrics, path_start)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("position in $F_t$ (mm)")

@@ -68,6 +68,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from cdprfollow.errors import ModelError
+from cdprfollow.sim.rng import require_generator
 from cdprfollow.model import spatial
 from cdprfollow.model.spatial import is_rotation, make_pose, se3_inv, so3_exp
 
@@ -441,11 +442,7 @@ class StatisticalCamera:
             raise ModelError(
                 f"StatisticalCamera: spec must be a CameraSpec, got {type(spec).__name__}"
             )
-        if not isinstance(rng, np.random.Generator):
-            raise ModelError(
-                "StatisticalCamera: rng must be a numpy.random.Generator "
-                f"(np.random.default_rng(seed)), got {type(rng).__name__}"
-            )
+        require_generator("StatisticalCamera", rng)
         tags = list(tags)
         for t in tags:
             if not isinstance(t, TagSpec):

@@ -40,6 +40,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from cdprfollow.errors import ModelError
+from cdprfollow.sim.rng import require_generator
 from cdprfollow.model import spatial
 from cdprfollow.sim.surfaces import Surface
 
@@ -208,11 +209,7 @@ class DistanceSensorArray:
             raise ModelError(
                 f"DistanceSensorArray: spec must be a DistanceSensorSpec, got {type(spec).__name__}"
             )
-        if not isinstance(rng, np.random.Generator):
-            raise ModelError(
-                "DistanceSensorArray: rng must be a numpy.random.Generator "
-                f"(e.g. numpy.random.default_rng(seed)), got {type(rng).__name__}"
-            )
+        require_generator("DistanceSensorArray", rng)
         try:
             pos = np.array(positions, dtype=float)
         except (TypeError, ValueError) as exc:

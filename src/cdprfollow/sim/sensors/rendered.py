@@ -43,6 +43,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from cdprfollow.errors import ModelError
+from cdprfollow.sim.rng import require_generator
 from cdprfollow.sim.sensors.camera import CameraSpec, TagSpec
 from cdprfollow.model.spatial import make_pose, se3_inv, so3_exp
 
@@ -164,8 +165,7 @@ class RenderedCamera:
                  platform_mounting: ArrayLike | None = None,
                  platform_tag: str = "mp",
                  expected_normals: Mapping[str, ArrayLike] | None = None) -> None:
-        if not isinstance(rng, np.random.Generator):
-            raise ModelError("RenderedCamera: rng must be a numpy.random.Generator")
+        require_generator("RenderedCamera", rng)
         if (platform_size is None) != (platform_mounting is None):
             raise ModelError("RenderedCamera: give both platform_size and platform_mounting "
                              "(to draw the platform) or neither")
