@@ -86,12 +86,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
         live = LiveView(port=args.live_port, speed=args.live_speed)
         log.info(f"live: Foxglove WebSocket on {live.start()} (Foxglove: Open connection → "
                  f"Foxglove WebSocket), {args.live_speed:g}× real time")
-    log.info(f"running {scenario.name} (seed {scenario.simulation.seed}, "
-             f"{scenario.simulation.duration:g} s simulated) ...")
+    def announce() -> None:
+        log.info(f"running {scenario.name} (seed {scenario.simulation.seed}, "
+                 f"{scenario.simulation.duration:g} s simulated) ...")
+
     try:
         result = run_experiment(scenario, out, force=args.force,
                                 make_figures=not args.no_figures, live=live,
-                                allow_large=args.allow_large)
+                                allow_large=args.allow_large, on_start=announce)
     finally:
         if live is not None:
             live.close()

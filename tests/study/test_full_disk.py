@@ -52,7 +52,7 @@ def full_disk_after(monkeypatch):
 def test_enospc_while_writing_log_csv(tmp_path: Path, capsys, full_disk_after) -> None:
     full_disk_after(150_000)  # the header and a few flushes of 60 rows, then half a row
     out = tmp_path / "run"
-    assert main(["run", "--out", str(out), "--no-figures", *SHORT]) == 2
+    assert main(["-q", "run", "--out", str(out), "--no-figures", *SHORT]) == 2  # -q: errors only
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "Traceback" not in err
     assert "cannot write the log (No space left on device)" in err and "log.csv" in err
@@ -70,7 +70,7 @@ def test_enospc_while_writing_another_output(tmp_path: Path, capsys, monkeypatch
 
     monkeypatch.setattr(experiment, "write_text_atomic", no_space)
     out = tmp_path / "run"
-    assert main(["run", "--out", str(out), "--no-figures", *SHORT]) == 2
+    assert main(["-q", "run", "--out", str(out), "--no-figures", *SHORT]) == 2  # -q: errors only
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "No space left on device" in err and "events" in err
     m = json.loads((out / "metrics.json").read_text(encoding="utf-8"))

@@ -108,7 +108,8 @@ def prepare_out_dir(out_dir: Path, force: bool) -> None:
 
 def run_experiment(s: Scenario, out_dir: Path | None = None, *, force: bool = False,
                    make_figures: bool = True, live: Any = None,
-                   allow_large: bool = False) -> RunResult:
+                   allow_large: bool = False,
+                   on_start: Callable[[], None] | None = None) -> RunResult:
     """Run a scenario; with ``out_dir``, write log, metrics, figures and report there.
 
     With ``out_dir``, the run holds the directory's lock from start to end (a second run into
@@ -125,6 +126,8 @@ def run_experiment(s: Scenario, out_dir: Path | None = None, *, force: bool = Fa
         live: a :class:`cdprfollow.viz.live.LiveView` that serves the run on a local Foxglove
             WebSocket while it runs (its pacing is left out of the wall time).
         allow_large: lift the run limits of :mod:`cdprfollow.study.budget`.
+        on_start: called once the run is built and checked, just before it starts (a
+            progress line: a refused scenario then prints nothing but its error).
 
     Returns:
         The run's log and metrics; with ``out_dir``, ``run.mcap`` too when the Foxglove SDK
@@ -137,6 +140,8 @@ def run_experiment(s: Scenario, out_dir: Path | None = None, *, force: bool = Fa
     """
     exp = build_experiment(s)
     budget.check(s, allow_large=allow_large, n_cables=exp.world.plant.robot.n_cables)
+    if on_start is not None:
+        on_start()
     if out_dir is None:
         with interruptible():
             return _run(exp, None, make_figures, live)
