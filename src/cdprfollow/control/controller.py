@@ -379,11 +379,12 @@ class SurfaceFollowingController:
                 continue
             self._conditions.discard(f"bad {name}")
             held = self._tags.setdefault(name, HeldInput())
-            late = t - stamp > max_age
+            age = t - stamp
+            late = age > max_age
+            # formatted inside _condition, within this iteration: name and age are this tag's
             self._condition(t, f"late {name}", late, f"camera {name}", "late",
-                            lambda name=name, age=t - stamp:
-                                f"camera {name}: a frame {age:.2f} s old arrived (more than "
-                                f"{max_age:g} s); ignored")
+                            lambda: f"camera {name}: a frame {age:.2f} s old arrived (more "
+                                    f"than {max_age:g} s); ignored")
             if not late:
                 held.offer(pose, stamp)
         return values, usable
@@ -581,10 +582,10 @@ class SurfaceFollowingController:
             return stop("fault", e1_all)
         if self._hold_pose is None:
             return stop("waiting", e1_all)
-        waypoint, phase = self._waypoint(t)
+        waypoint, planned = self._waypoint(t)
+        phase = "degraded" if degraded else planned
         est = build_estimate(self.robot, self.config.rtol, t, pose, distances, usable, waypoint,
-                             "degraded" if degraded else phase, measurements.tensions,
-                             measurements.cable_lengths)
+                             phase, measurements.tensions, measurements.cable_lengths)
         self._condition(t, "singular", est.rank < 6, "law", "singular",
                         lambda: f"law: the forward Jacobian has rank {est.rank} < 6 "
                                 f"(σ_min/σ_max = "
@@ -592,7 +593,7 @@ class SurfaceFollowingController:
                                 f"truncated", "restored",
                         "law: the forward Jacobian has full rank again")
         u, e2, e3 = self._command(est)
-        return self._finish(u, est.phase, e1_all, e2, waypoint, pose, e3, usable=usable,
+        return self._finish(u, phase, e1_all, e2, waypoint, pose, e3, usable=usable,
                             camera_age=camera_age)
 
     def _camera_fresh(self, t: float, camera_age: float) -> bool:

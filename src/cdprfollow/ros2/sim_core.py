@@ -15,11 +15,11 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, TypeGuard
 
 import numpy as np
 
-from cdprfollow.control.controller import ControlOutput, Measurements
+from cdprfollow.control.controller import ControlOutput, Measurements, Phase
 from cdprfollow.study.build import build_experiment, tag_pose_on_surface
 from cdprfollow.study.experiment import run_metrics
 from cdprfollow.files import write_json_atomic
@@ -27,6 +27,11 @@ from cdprfollow.study.log import PHASES, RunLog
 from cdprfollow.ros2.conversions import TagComposer, range_value
 from cdprfollow.sim.world import tick_record, world_tag_poses
 from cdprfollow.control.trajectory import Waypoint
+
+
+def _is_phase(value: object) -> TypeGuard[Phase]:
+    """Whether a controller status's ``phase`` is one of the controller's phases."""
+    return value in PHASES
 
 
 @dataclass
@@ -176,10 +181,12 @@ class SimCore:
         """What is due at the current time; records the log tick when one is due."""
         t = self.t
         out: list[Sample] = []
-        samplers = {"ranges": self._sample_ranges, "tags": self._sample_tags,
-                    "joints": self._sample_joints}
+        samplers: dict[str, Callable[[float], Any]] = {
+            "ranges": self._sample_ranges, "tags": self._sample_tags,
+            "joints": self._sample_joints}
         for kind, sch in self.schedules.items():
-            for stamp, data in sch.due(t, lambda tt, f=samplers[kind]: (tt, f(tt))):
+            sampler = samplers[kind]  # called inside due(), within this iteration
+            for stamp, data in sch.due(t, lambda tt: (tt, sampler(tt))):
                 out.append(Sample(kind, stamp, data))
         if self.running:
             self.log_schedule.due(t, self._record)
@@ -195,8 +202,8 @@ class SimCore:
                 return np.full(size, np.nan)
             return np.array([np.nan if x is None else x for x in v], dtype=float)
 
-        phase = st.get("phase", "waiting")
-        phase = phase if phase in PHASES else "waiting"
+        status_phase = st.get("phase")
+        phase: Phase = status_phase if _is_phase(status_phase) else "waiting"
         wp = st.get("waypoint")
         waypoint = None if wp is None else Waypoint(time=self.t, position=arr("waypoint", 3),
                                                    rotation=np.eye(3), velocity=np.zeros(3))

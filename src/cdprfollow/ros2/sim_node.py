@@ -11,11 +11,12 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from sensor_msgs.msg import JointState, Range
 from std_msgs.msg import Float64MultiArray, String
 from visualization_msgs.msg import MarkerArray
@@ -29,6 +30,15 @@ NODE_NAME = "cdpr_follow_sim"
 
 MAX_CATCH_UP_STEPS = 50
 """Most simulation steps taken in one timer callback when the process fell behind."""
+
+
+class _RangeFields(TypedDict):
+    """The fixed fields of every ``sensor_msgs/Range`` (:func:`messages.range_message`)."""
+
+    ultrasound: bool
+    field_of_view: float
+    min_range: float
+    max_range: float
 
 
 class SimNode(Node):
@@ -47,9 +57,9 @@ class SimNode(Node):
         super().__init__(node_name, **kwargs)
         docs = {p.name: p for p in SIM_PARAMETERS}
         for name, value in sim_defaults(scenario).items():
-            spec = docs[name]
+            doc = docs[name]
             self.declare_parameter(name, value, ParameterDescriptor(
-                description=f"{spec.doc} [{spec.unit}]", dynamic_typing=True))
+                description=f"{doc.doc} [{doc.unit}]", dynamic_typing=True))
         values = {p.name: self.get_parameter(p.name).value for p in SIM_PARAMETERS}
         self.params: SimParams = validate_sim(values, len(scenario.sensors.positions))
         p = self.params
@@ -65,8 +75,8 @@ class SimNode(Node):
         q = messages.RELIABLE_QOS
         self._range_pubs = [self.create_publisher(Range, name, q) for name in t.distance_topics]
         tag_cls = messages.tag_message_class(t.tag_message_type)
-        self._tag_pubs = {n: self.create_publisher(tag_cls, t.tag_topics[n], q)
-                          for n in TAG_NAMES}
+        self._tag_pubs: dict[str, Publisher[Any]] = {
+            n: self.create_publisher(tag_cls, t.tag_topics[n], q) for n in TAG_NAMES}
         self._joint_pub = (self.create_publisher(JointState, t.joint_states_topic, q)
                            if t.joint_states_topic else None)
         self._marker_pub = (self.create_publisher(MarkerArray, p.marker_topic, q)
@@ -76,9 +86,9 @@ class SimNode(Node):
             self.create_subscription(String, p.controller_status_topic, self._on_status, q)
         w = self.core.world
         spec = w.sensors.spec
-        self._range_fields = {"ultrasound": spec.kind == "ultrasonic",
-                              "field_of_view": 2.0 * spec.cone_half_angle,
-                              "min_range": spec.min_range, "max_range": spec.max_range}
+        self._range_fields: _RangeFields = {
+            "ultrasound": spec.kind == "ultrasonic", "field_of_view": 2.0 * spec.cone_half_angle,
+            "min_range": spec.min_range, "max_range": spec.max_range}
         ex = w.plant.robot.exit_points
         self._surface_mesh = surface_triangles(w.surface, (float(ex[:, 0].min()),
                                                            float(ex[:, 0].max()),
@@ -172,13 +182,15 @@ class SimNode(Node):
                 None if tensions is None else tensions / t.effort_scale, stamp))
 
     def _publish_markers(self) -> None:
+        pub = self._marker_pub
+        if pub is None:  # no marker topic
+            return
         now = self.now()
         mesh = None
         if now - self._mesh_sent > 5.0:  # the static surface, now and then (late joiners)
             mesh, self._mesh_sent = self._surface_mesh, now
-        self._marker_pub.publish(marker_array(self.core.scene(), mesh,
-                                              self.params.topics.world_frame,
-                                              messages.to_stamp(now), self._tension_range))
+        pub.publish(marker_array(self.core.scene(), mesh, self.params.topics.world_frame,
+                                 messages.to_stamp(now), self._tension_range))
 
     def _finish(self) -> None:
         self.finished = True

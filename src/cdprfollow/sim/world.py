@@ -19,12 +19,17 @@ from cdprfollow.control.controller import ControlOutput, Measurements, SurfaceFo
 from cdprfollow.sim.faults import FaultInjector
 from cdprfollow.sim.plants.base import Plant
 from cdprfollow.sim.record import Recorder, TickRecord
+from cdprfollow.sim.sensors.camera import CameraSpec
 from cdprfollow.sim.sensors.distance import DistanceSensorArray
 from cdprfollow.sim.surfaces import Surface
 
 
 class Camera(Protocol):
     """What the loop needs of a camera model (statistical or rendered)."""
+
+    @property
+    def spec(self) -> CameraSpec:
+        """The camera's true pose, intrinsics and error magnitudes."""
 
     def observe(self, true_tag_poses: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
         """Estimated ʷT_tag of each tag in view."""

@@ -122,9 +122,9 @@ def ivw_camera_rotation_std() -> float:
     """σ_rot (rad) the ``ivw`` baseline weights each camera tilt with (eq. 10): the camera
     model's documented defaults (:class:`CameraSpec`), constants rather than a run's drawn
     errors — two tags' normal errors, the platform tag's mounting, one frame's noise per tag."""
-    d = {f.name: f.default for f in dataclasses.fields(CameraSpec)}
-    return math.sqrt(2.0 * d["normal_std"] ** 2 + d["mount_rotation_std"] ** 2
-                     + 2.0 * d["noise_rotation_std"] ** 2)
+    c = CameraSpec  # the class attributes: the fields' defaults
+    return math.sqrt(2.0 * c.normal_std ** 2 + c.mount_rotation_std ** 2
+                     + 2.0 * c.noise_rotation_std ** 2)
 
 
 def fault_injector(s: Scenario) -> FaultInjector | None:
@@ -382,8 +382,9 @@ def _build_experiment(s: Scenario) -> Experiment:
         if s.plant.model != "mujoco":
             raise ScenarioError("plant.sensor_geometry: `mujoco` needs plant.model = mujoco, "
                                 f"got plant.model = {s.plant.model}")
-        from cdprfollow.sim.plants.mujoco import MujocoGeometry
+        from cdprfollow.sim.plants.mujoco import MujocoGeometry, MujocoPlant
 
+        assert isinstance(plant, MujocoPlant), "plant.model = mujoco builds a MujocoPlant"
         beam_geometry = MujocoGeometry(plant, surface)  # the beams (and their truth) hit it
     sc = s.sensors
     with _Step("sensors"):

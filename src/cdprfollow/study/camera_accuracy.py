@@ -113,8 +113,9 @@ def measure(model: Model = "statistical", distances: Sequence[float] = (1.0, 1.2
                     rot_seed.append(np.mean(rots))
             if per_seed:
                 e = np.array(per_seed)
-                bias = tuple(float(v) for v in e.mean(axis=0))
-                spread = tuple(float(v) for v in np.sqrt((e ** 2).mean(axis=0)))
+                bx, by, bz = (float(v) for v in e.mean(axis=0))
+                sx, sy, sz = (float(v) for v in np.sqrt((e ** 2).mean(axis=0)))
+                bias, spread = (bx, by, bz), (sx, sy, sz)
                 rb = float(np.degrees(np.mean(rot_seed)))
                 rs = float(np.degrees(np.sqrt(np.mean(np.square(rot_seed)))))
             else:

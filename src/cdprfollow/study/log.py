@@ -430,7 +430,10 @@ def read_csv_log(path: str | Path) -> dict[str, np.ndarray]:
             raise CdprFollowError(f"{path}: line {i} has {line.count(',') + 1} fields, the "
                                   f"header {width}: not a whole run log")
     data = np.genfromtxt(lines, delimiter=",", names=True)
-    columns = {name: np.asarray(data[name]) for name in data.dtype.names}
+    names = data.dtype.names
+    if names is None:  # genfromtxt read no header row of names
+        raise CdprFollowError(f"{path}: no header row of column names: not a run log")
+    columns = {name: np.asarray(data[name]) for name in names}
     missing = [c for c in log_columns(*counts(columns)) if c not in columns]
     if missing:
         raise CdprFollowError(f"{path}: not a run log: no column {missing[0]!r} "

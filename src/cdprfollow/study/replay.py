@@ -293,14 +293,18 @@ def resample(log: RecordedLog, period: float) -> RecordedLog:
     ticks = log.t[0] + period * np.arange(steps + 1)
     rows = np.searchsorted(log.t, ticks + 1e-9, side="right") - 1
 
-    def take(a: np.ndarray | None) -> np.ndarray | None:
-        return None if a is None else hold_last(a)[rows]
+    def take(a: np.ndarray) -> np.ndarray:
+        return hold_last(a)[rows]
+
+    def take_optional(a: np.ndarray | None) -> np.ndarray | None:
+        return None if a is None else take(a)
 
     return RecordedLog(path=log.path, t=ticks, distances=take(log.distances),
                        tags={k: take(v) for k, v in log.tags.items()},
-                       tensions=take(log.tensions), winch=take(log.winch),
-                       commands=take(log.commands), e1=take(log.e1), e2=take(log.e2),
-                       distance_stamps=take(log.distance_stamps),
+                       tensions=take_optional(log.tensions), winch=take_optional(log.winch),
+                       commands=take_optional(log.commands), e1=take_optional(log.e1),
+                       e2=take_optional(log.e2),
+                       distance_stamps=take_optional(log.distance_stamps),
                        tag_stamps={k: hold_last(v[:, None])[rows, 0]
                                    for k, v in log.tag_stamps.items()},
                        notes=log.notes + [f"resampled to ticks every {period:g} s"])
@@ -420,8 +424,9 @@ def run_replay(log_path: str | Path, out_dir: str | Path | None = None, *,
     n = controller.sensor_positions.shape[0]
     m = controller.robot.exit_points.shape[0]
     rec = read_log(log_path, n, m)
-    if out_dir is not None:
-        with rundir.locked(Path(out_dir)) as out:
+    out_path = None if out_dir is None else Path(out_dir)
+    if out_path is not None:
+        with rundir.locked(out_path) as out:
             if (out / "replay.json").exists() and not force:
                 raise OutputError(f"--out {out}: already holds a replay; choose another "
                                   f"directory or pass --force to overwrite it")
@@ -442,16 +447,16 @@ def run_replay(log_path: str | Path, out_dir: str | Path | None = None, *,
                           notes=rec.notes + ["missing measurements held from earlier rows"])
     fixed: dict[str, np.ndarray] = {}
     given = tag_poses or {}
-    for k in ("start", "target"):
-        if k in rec.tags:
+    for tag in ("start", "target"):
+        if tag in rec.tags:
             continue
-        if k in given:
-            fixed[k] = np.asarray(given[k], dtype=float)
-            rec.notes.append(f"{k} tag: not in the log, as given")
-        elif k == "target":
+        if tag in given:
+            fixed[tag] = np.asarray(given[tag], dtype=float)
+            rec.notes.append(f"{tag} tag: not in the log, as given")
+        elif tag == "target":
             # the start tag is optional (the controller then holds where the platform is);
             # the target is needed for the path: the scenario's, on its surface
-            fixed[k] = scenario_tags(s)[k]
+            fixed[tag] = scenario_tags(s)[tag]
             rec.notes.append("target tag: not in the log, the scenario's tags.target on its "
                              "surface")
     k_ticks = rec.t.size
@@ -492,10 +497,10 @@ def run_replay(log_path: str | Path, out_dir: str | Path | None = None, *,
     summary["events"] = len(events)
     summary["event_kinds"] = {kind: [e.kind for e in events].count(kind)
                               for kind in dict.fromkeys(e.kind for e in events)}
-    result = ReplayResult(rec.t, phases, commands, e1, e2, wps, sat, rec, summary, out_dir,
+    result = ReplayResult(rec.t, phases, commands, e1, e2, wps, sat, rec, summary, out_path,
                           events)
-    if out_dir is not None:
-        with rundir.locked(Path(out_dir)), rundir.staging(Path(out_dir)):
+    if out_path is not None:
+        with rundir.locked(out_path), rundir.staging(out_path):
             write_outputs(result, make_figures=make_figures)
     return result
 
