@@ -20,6 +20,7 @@ demo: install
 	$(VENV)/bin/cdpr-follow run acrobot --out $(OUT) --force
 
 test: install-test
+	$(PY) -m mypy
 	$(PY) -m pytest
 
 bench: install-test
