@@ -81,11 +81,20 @@ def test_a_client_receives_the_advertised_channels_and_data() -> None:
 
 
 def test_run_experiment_with_live_leaves_pacing_out_of_the_wall_time() -> None:
-    with LiveView(port=0, speed=5.0) as live:
+    """The pacing's sleep is subtracted from the reported wall time: an accounting identity
+    (wall + idle + log writing ≤ the elapsed time of the call), whatever the machine's speed.
+    At 1× real time, 1.5 s simulated leaves the pacing almost all of the 1.5 s to sleep."""
+    import time
+
+    with LiveView(port=0, speed=1.0) as live:
+        start = time.perf_counter()
         result = run_experiment(load_scenario("acrobot", SHORT), live=live)
+        elapsed = time.perf_counter() - start
     assert live.ticks == len(result.log) == 16
-    assert live.idle_s > 0.0  # paced: 1.5 s simulated at 5× takes 0.3 s
-    assert result.metrics["wall_time_s"] < 1.5 / 5.0
+    assert live.idle_s > 0.0
+    m = result.metrics
+    assert m["wall_time_s"] + live.idle_s + m["log_write_time_s"] <= elapsed
+    assert m["wall_time_s"] > 0.0
 
 
 def test_a_busy_port_is_a_one_line_error() -> None:
