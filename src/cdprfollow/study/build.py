@@ -33,7 +33,8 @@ from cdprfollow.study.scenario import Scenario
 from cdprfollow.sim.sensors.camera import CameraSpec, StatisticalCamera, TagSpec, look_at
 from cdprfollow.sim.sensors.distance import DistanceSensorArray, DistanceSensorSpec
 from cdprfollow.sim.world import Camera, Rates, World
-from cdprfollow.sim.surfaces import Plane, Surface, fuselage_scene
+from cdprfollow.sim.surfaces import (CylinderPatch, Plane, Surface, fuselage_scene,
+                                     load_height_map, load_mesh)
 
 LEVEL = np.diag([1.0, -1.0, -1.0])
 """ʷR_p of a level platform (z_p down, docs/design.md §1)."""
@@ -55,11 +56,28 @@ def nominal_robot(s: Scenario) -> Cdpr:
 
 
 def build_surface(s: Scenario) -> Surface:
-    """The true surface of the scenario."""
-    if s.surface.kind == "plane":
-        return Plane(point=(0.0, 0.0, 0.0), normal=(0.0, 0.0, 1.0))
-    return fuselage_scene(crease_y=s.surface.crease_y, radius=s.surface.radius,
-                          crease_slope_deg=s.surface.crease_slope_deg)
+    """The true surface of the scenario (``[surface]``, docs/scenario.md).
+
+    Raises:
+        ScenarioError: a surface file that is missing or unreadable, a height map with NaN or
+            a non-monotone axis, or a value the surface refuses, naming the field.
+    """
+    sf = s.surface
+    if sf.kind == "fuselage":
+        return fuselage_scene(crease_y=sf.crease_y, radius=sf.radius,
+                              crease_slope_deg=sf.crease_slope_deg)
+    try:
+        if sf.kind == "plane":
+            return Plane(point=sf.point, normal=sf.normal)
+        if sf.kind == "cylinder":
+            return CylinderPatch(axis_point=sf.axis_point, axis_direction=sf.axis_direction,
+                                 radius=sf.radius, convex=sf.convex)
+        if sf.kind == "height_map":
+            return load_height_map(sf.file, scale=sf.scale, offset=sf.offset)
+        return load_mesh(sf.file, scale=sf.scale, offset=sf.offset)
+    except CdprFollowError as exc:
+        lead = "surface.file" if sf.kind in ("height_map", "mesh") else "surface"
+        raise ScenarioError(f"{lead}: {_short(' '.join(str(exc).split()))}") from None
 
 
 def tag_pose_on_surface(surface: Surface, xy: list[float], yaw_deg: float = 0.0) -> np.ndarray:

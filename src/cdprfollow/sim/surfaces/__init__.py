@@ -27,13 +27,16 @@ Speed (120 rays, numpy 2.4, best of many repeats on a shared machine): ``ray_cas
 about 15 µs on a :class:`Plane`, 30 µs on a :class:`CylinderPatch` and 40 µs on the two-member
 :class:`Composite` of :func:`fuselage_scene` — the cost is set by the number of numpy calls,
 nearly independent of the number of rays up to a few hundred; a :class:`HeightMap` costs 2–3 ms
-(spline evaluations dominate).
+(spline evaluations dominate). A :class:`MeshSurface` (a triangle mesh, Embree's ray casts) is
+read from STL / OBJ / PLY files by :func:`load_mesh`, a height map from CSV / NPZ / NPY files by
+:func:`load_height_map`.
 """
 
 from cdprfollow.sim.surfaces.analytic import CylinderPatch, Plane
 from cdprfollow.sim.surfaces.base import MujocoGeom, Surface
 from cdprfollow.sim.surfaces.composite import Composite, fuselage_scene
-from cdprfollow.sim.surfaces.height_map import HeightMap
+from cdprfollow.sim.surfaces.height_map import HeightMap, load_height_map
+from cdprfollow.sim.surfaces.mesh import MeshSurface, load_mesh
 
 __all__ = [
     "Surface",
@@ -42,5 +45,8 @@ __all__ = [
     "CylinderPatch",
     "Composite",
     "HeightMap",
+    "MeshSurface",
+    "load_height_map",
+    "load_mesh",
     "fuselage_scene",
 ]

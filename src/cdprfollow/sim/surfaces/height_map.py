@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -220,3 +221,93 @@ class HeightMap(Surface):
 
     def _closest_points(self, q: Array) -> Array:
         return self._closest_points_newton(q)
+
+
+# --------------------------------------------------------------------------------------------
+# height-map files
+# --------------------------------------------------------------------------------------------
+
+#: Height-map files :func:`load_height_map` reads (by suffix).
+HEIGHT_MAP_SUFFIXES = (".csv", ".npz", ".npy")
+
+
+def _read_grid(path: Path) -> tuple[Array, Array, Array]:
+    """x (nx,), y (ny,) and z (nx, ny) from a height-map file, unchecked."""
+    suffix = path.suffix.lower()
+    if suffix == ".csv":
+        lines = [ln for ln in path.read_text(encoding="utf-8").splitlines() if ln.strip()]
+        if len(lines) < 2:
+            raise ValueError("expected a header row (the x axis) and rows of heights")
+        # first row: (corner, x_0 … x_nx-1); first column: y_j; cell (j, i): z at (x_i, y_j)
+        x = [float(v) for v in lines[0].split(",")[1:]]
+        body = [[float(v) for v in ln.split(",")] for ln in lines[1:]]
+        if any(len(r) != len(x) + 1 for r in body):
+            raise ValueError(f"every row must hold a y value and {len(x)} heights")
+        rows = np.array(body, dtype=float)
+        return np.array(x), rows[:, 0], rows[:, 1:].T
+    if suffix == ".npz":
+        with np.load(path, allow_pickle=False) as data:
+            missing = [k for k in ("x", "y", "z") if k not in data.files]
+            if missing:
+                raise ValueError(f"no array named {', '.join(missing)} (needs x, y, z)")
+            return np.asarray(data["x"]), np.asarray(data["y"]), np.asarray(data["z"])
+    rec = np.load(path, allow_pickle=False)
+    names = rec.dtype.names or ()
+    if not {"x", "y", "z"} <= set(names):
+        raise ValueError("expected a structured array with fields x, y, z")
+    return np.asarray(rec["x"]), np.asarray(rec["y"]), np.asarray(rec["z"])
+
+
+def load_height_map(path: str | Path, scale: float = 1.0,
+                    offset: ArrayLike = (0.0, 0.0, 0.0)) -> HeightMap:
+    """Read a height map from a file: a CSV grid, an ``.npz`` or a structured ``.npy``.
+
+    Formats (lengths in the file's units, times ``scale`` for metres):
+
+    * ``.csv``: comma-separated; the first row is ``corner, x_0, …, x_{nx−1}`` (the corner
+      cell is ignored), each next row ``y_j, z(x_0, y_j), …, z(x_{nx−1}, y_j)``;
+    * ``.npz``: arrays ``x`` (nx,), ``y`` (ny,) and ``z`` (nx, ny), ``z[i, j]`` at
+      ``(x[i], y[j])``;
+    * ``.npy``: one record of a structured array with fields ``x``, ``y``, ``z`` as in the
+      ``.npz`` (``np.save(path, np.array((x, y, z), dtype=[("x", float, nx), ("y", float, ny),
+      ("z", float, (nx, ny))]))``).
+
+    An axis may increase or decrease (it is flipped); it must be strictly monotone.
+
+    Args:
+        path: the file.
+        scale: factor from the file's units to metres (x, y and z).
+        offset: translation (m) added after scaling, F_w.
+
+    Raises:
+        ModelError: a missing or unreadable file, NaN or infinite values, a non-monotone axis.
+    """
+    p = Path(path)
+    shown = repr(str(p))
+    if not p.is_file():
+        raise ModelError(f"height-map file {shown} does not exist")
+    if p.suffix.lower() not in HEIGHT_MAP_SUFFIXES:
+        raise ModelError(f"height-map file {shown}: expected a .csv, .npz or .npy file")
+    try:
+        x, y, z = (np.asarray(a, dtype=float) for a in _read_grid(p))
+    except (OSError, ValueError, TypeError, KeyError, IndexError) as exc:
+        raise ModelError(f"height-map file {shown} is not readable as a height map "
+                         f"({' '.join(str(exc).split())[:80]})") from None
+    if x.ndim != 1 or y.ndim != 1 or z.shape != (x.size, y.size):
+        raise ModelError(f"height-map file {shown}: z must be a (len(x), len(y)) grid, got x "
+                         f"{x.shape}, y {y.shape}, z {z.shape}")
+    for name, a in (("x", x), ("y", y), ("z", z)):
+        if not np.all(np.isfinite(a)):
+            raise ModelError(f"height-map file {shown}: {name} holds NaN or infinite values")
+    for name, a in (("x", x), ("y", y)):
+        steps = np.diff(a)
+        if not (np.all(steps > 0.0) or np.all(steps < 0.0)):
+            raise ModelError(f"height-map file {shown}: the {name} axis is not strictly "
+                             f"monotone")
+    if x.size > 1 and x[1] < x[0]:
+        x, z = x[::-1], z[::-1, :]
+    if y.size > 1 and y[1] < y[0]:
+        y, z = y[::-1], z[:, ::-1]
+    k = float(scale)
+    o = np.asarray(offset, dtype=float)
+    return HeightMap(x * k + o[0], y * k + o[1], z * k + o[2])

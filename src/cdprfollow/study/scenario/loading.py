@@ -103,4 +103,17 @@ def load_scenario(name_or_path: str | Path = "acrobot", overrides: typing.Sequen
         data = apply_override(data, ov)
     if seed is not None:
         data = apply_override(data, f"simulation.seed={int(seed)}")
+    if text not in builtin_names():
+        data = _resolve_surface_file(data, Path(text).parent)
     return scenario_from_dict(data)
+
+
+def _resolve_surface_file(data: dict[str, Any], folder: Path) -> dict[str, Any]:
+    """``surface.file`` made absolute against the scenario file's folder (if relative)."""
+    surface = data.get("surface")
+    if isinstance(surface, dict) and isinstance(surface.get("file"), str) and surface["file"]:
+        path = Path(surface["file"]).expanduser()
+        if not path.is_absolute():
+            data = copy.deepcopy(data)
+            data["surface"]["file"] = str((folder / path).resolve())
+    return data

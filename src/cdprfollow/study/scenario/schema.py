@@ -115,15 +115,35 @@ class PlantConfig:
 class SurfaceConfig:
     """The unknown surface (the controller never sees it)."""
 
-    kind: Literal["fuselage", "plane"] = _f(
+    kind: Literal["fuselage", "plane", "cylinder", "height_map", "mesh"] = _f(
         "fuselage", "-", "`fuselage`: floor z = 0 meeting a convex cylindrical panel (axis "
-        "along x_w) in a crease; `plane`: the floor alone", "chosen")
-    crease_y: float = _f(0.55, "m", "y_w of the floor–panel crease", "chosen")
-    radius: float = _f(0.9, "m", "panel radius (\"a small curvature\")", "chosen", minimum=0.0,
-                       exclusive_minimum=True)
-    crease_slope_deg: float = _f(25.0, "deg", "panel slope at the crease (\"steep change of "
-                                 "curvature\")", "chosen", minimum=0.0, exclusive_minimum=True,
-                                 maximum=80.0)
+        "along x_w) in a crease (crease_y, radius, crease_slope_deg); `plane`: the plane "
+        "through `point` with `normal`; `cylinder`: the upper (convex) or lower (concave) half "
+        "of the cylinder of `axis_point`, `axis_direction`, `radius`; `height_map`: a grid "
+        "read from `file` (CSV, NPZ or NPY, docs/scenario.md); `mesh`: a triangle mesh read "
+        "from `file` (STL, OBJ or PLY; needs the `mesh` extra)", "chosen")
+    crease_y: float = _f(0.55, "m", "`fuselage`: y_w of the floor–panel crease", "chosen")
+    radius: float = _f(0.9, "m", "`fuselage`: panel radius (\"a small curvature\"); "
+                       "`cylinder`: its radius", "chosen", minimum=0.0, exclusive_minimum=True)
+    crease_slope_deg: float = _f(25.0, "deg", "`fuselage`: panel slope at the crease (\"steep "
+                                 "change of curvature\")", "chosen", minimum=0.0,
+                                 exclusive_minimum=True, maximum=80.0)
+    point: list[float] = _f([0.0, 0.0, 0.0], "m", "`plane`: a point of the plane, F_w",
+                            "chosen")
+    normal: list[float] = _f([0.0, 0.0, 1.0], "1", "`plane`: its normal, F_w (any length, "
+                             "not zero nor horizontal; turned to point up)", "chosen")
+    axis_point: list[float] = _f([0.0, 0.75, -0.8], "m", "`cylinder`: a point of its axis, F_w",
+                                 "chosen")
+    axis_direction: list[float] = _f([1.0, 0.0, 0.0], "1", "`cylinder`: direction of its axis, "
+                                     "F_w (horizontal, any length)", "chosen")
+    convex: bool = _f(True, "-", "`cylinder`: true: the upper half (a hump); false: the lower "
+                      "half (a trough)", "chosen")
+    file: str = _f("", "-", "`height_map`, `mesh`: the file to read; a relative path is "
+                   "relative to the scenario file's folder", "chosen")
+    scale: float = _f(1.0, "1", "`height_map`, `mesh`: factor from the file's units to metres "
+                      "(0.001 for millimetres)", "chosen", minimum=0.0, exclusive_minimum=True)
+    offset: list[float] = _f([0.0, 0.0, 0.0], "m", "`height_map`, `mesh`: translation added to "
+                             "the file's points after `scale`, F_w", "chosen")
 
 
 @dataclass

@@ -167,9 +167,39 @@ def _validate_semantics(s: Scenario) -> None:
             raise ScenarioError(f"faults[{i}].start: expected less than simulation.duration = "
                                 f"{s.simulation.duration:g} s (the fault would never happen), "
                                 f"got {fault.start:g} s")
+    _validate_surface(s)
     if s.trajectory.start_time >= s.simulation.duration:
         raise ScenarioError(f"trajectory.start_time: expected less than simulation.duration = "
                             f"{s.simulation.duration:g} s, got {s.trajectory.start_time:g} s")
+
+
+def _validate_surface(s: Scenario) -> None:
+    """The surface's own checks (the files are read when the run is built)."""
+    import numpy as np
+
+    sf = s.surface
+    for name in ("point", "normal", "axis_point", "axis_direction", "offset"):
+        if len(getattr(sf, name)) != 3:
+            raise ScenarioError(f"surface.{name}: expected 3 numbers, got "
+                                f"{len(getattr(sf, name))}")
+    if sf.kind == "plane":
+        n = np.asarray(sf.normal, dtype=float)
+        norm = float(np.linalg.norm(n))
+        if norm == 0.0:
+            raise ScenarioError("surface.normal: must not be the zero vector")
+        if abs(n[2]) < 1e-6 * norm:
+            raise ScenarioError(f"surface.normal: must not be horizontal (a vertical plane is "
+                                f"not a surface below the robot), got {_describe(sf.normal)}")
+    if sf.kind == "cylinder":
+        a = np.asarray(sf.axis_direction, dtype=float)
+        norm = float(np.linalg.norm(a))
+        if norm == 0.0:
+            raise ScenarioError("surface.axis_direction: must not be the zero vector")
+        if abs(a[2]) > 1e-9 * norm:
+            raise ScenarioError(f"surface.axis_direction: must be horizontal (z = 0), got "
+                                f"{_describe(sf.axis_direction)}")
+    if sf.kind in ("height_map", "mesh") and not sf.file:
+        raise ScenarioError(f"surface.file: surface.kind = {sf.kind} needs a file to read")
 
 
 def scenario_from_dict(data: dict[str, Any]) -> Scenario:
