@@ -213,3 +213,20 @@ def test_height_map_npz_without_z(tmp_path) -> None:
     s = load_scenario(str(_write(tmp_path, 'kind = "height_map"\nfile = "m.npz"')))
     with pytest.raises(ScenarioError, match="no array named z"):
         build_surface(s)
+
+
+def test_mesh_surface_interface() -> None:
+    """Height, normal, curvature, closest points of a mesh of a plane; -inf off the mesh; the
+    MuJoCo geometry is the base class's height field."""
+    mesh = build_surface(_scenario("tilted_plane_mesh"))
+    plane = build_surface(_scenario("tilted_plane"))
+    pts = np.array([[0.3, 0.2, 0.4], [0.9, 1.1, 0.3], [0.6, 0.5, 0.25]])
+    np.testing.assert_allclose(mesh.height(pts[:, 0], pts[:, 1]),
+                               plane.height(pts[:, 0], pts[:, 1]), atol=FLOAT32)
+    np.testing.assert_allclose(mesh.normal(pts), plane.normal(pts), atol=1e-6)
+    np.testing.assert_array_equal(mesh.curvature(pts), np.zeros((3, 2)))
+    np.testing.assert_allclose(mesh.closest_points(pts), plane.closest_points(pts), atol=FLOAT32)
+    assert mesh.height(np.array([5.0]), np.array([5.0]))[0] == -np.inf
+    assert not np.isfinite(mesh.ray_cast([[5.0, 5.0, 1.0]], [[0.0, 0.0, -1.0]])[0])
+    (geom,) = mesh.mujoco_geoms((0.0, 1.2, 0.0, 1.2))
+    assert geom.type == "hfield" and geom.elevation is not None

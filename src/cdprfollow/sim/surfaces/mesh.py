@@ -119,6 +119,7 @@ class MeshSurface(Surface):
     _tri: Array = field(init=False, repr=False)
     _n: Array = field(init=False, repr=False)
     _ray: Any = field(init=False, repr=False)
+    _offset: Array = field(init=False, repr=False)
     _top: float = field(init=False, repr=False)
     _vtree: Any = field(init=False, repr=False)
     _ctree: Any = field(init=False, repr=False)
@@ -159,6 +160,9 @@ class MeshSurface(Surface):
         object.__setattr__(self, "_tri", tri)
         object.__setattr__(self, "_n", n)
         object.__setattr__(self, "_ray", ray)
+        offset = np.vecdot(n, tri[:, 0])
+        offset.setflags(write=False)
+        object.__setattr__(self, "_offset", offset)
         object.__setattr__(self, "_top", float(v[:, 2].max()) + 1.0)
         object.__setattr__(self, "_vtree", cKDTree(v))
         object.__setattr__(self, "_ctree", cKDTree(centroids))
@@ -173,17 +177,17 @@ class MeshSurface(Surface):
 
     def _hits(self, o: Array, d: Array) -> tuple[Array, NDArray[np.intp]]:
         """Distance along each ray (inf: no hit) and the index of the triangle met (−1)."""
-        t = np.full(o.shape[0], np.inf)
         if o.shape[0] == 0:
-            return t, np.empty(0, dtype=np.intp)
+            return np.full(0, np.inf), np.empty(0, dtype=np.intp)
         k = self._ray.first_hits(o, d)
         hit = k >= 0
-        if hit.any():
-            kk = k[hit]
-            n, v0 = self._n[kk], self._tri[kk, 0]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                th = np.vecdot(n, v0 - o[hit]) / np.vecdot(n, d[hit])
-            t[hit] = np.where(np.isfinite(th), np.maximum(th, 0.0), np.inf)
+        kk = np.where(hit, k, 0)
+        n = self._n[kk]
+        den = np.vecdot(n, d)
+        # the distance on the hit triangle's plane, in float64: (n·v0 − n·o) / (n·d)
+        t = np.divide(self._offset[kk] - np.vecdot(n, o), den, out=np.full(o.shape[0], np.inf),
+                      where=hit & (den != 0.0))
+        np.maximum(t, 0.0, out=t)
         return t, k
 
     def _top_faces(self, x: Array, y: Array) -> tuple[Array, NDArray[np.intp]]:
@@ -224,9 +228,15 @@ class MeshSurface(Surface):
         out = np.full_like(q, np.nan)
         # Upper bounds on each distance: the nearest vertex, and the surface point straight
         # below (or above); the foot lies on a triangle whose centroid is within bound + reach.
+        # (A ray along minus the normal of the facet below meets the surface close to the foot
+        # on a smooth part: a tight bound, so few candidates.)
         dv, _ = self._vtree.query(q)
-        below = np.abs(q[:, 2] - self._height(q[:, 0], q[:, 1]))
-        bound = np.fmin(dv, np.where(np.isfinite(below), below, np.inf))
+        z, k = self._top_faces(q[:, 0], q[:, 1])
+        below = np.where(np.isfinite(z), np.abs(q[:, 2] - z), np.inf)
+        n = np.where((k >= 0)[:, None], self._n[np.where(k >= 0, k, 0)], [0.0, 0.0, 1.0])
+        sign = np.where(q[:, 2] >= z, -1.0, 1.0)[:, None]
+        along = self._hits(q, sign * n)[0]
+        bound = np.fmin(np.fmin(dv, below), along)
         which, cands = [], []
         for i, (p, b) in enumerate(zip(q, bound)):
             cand = np.asarray(self._ctree.query_ball_point(p, float(b) * (1.0 + 1e-9)
