@@ -109,6 +109,24 @@ def _kwargs(**over: object) -> dict:
     return base
 
 
+def test_shared_exit_points_are_allowed_with_a_note(caplog: pytest.LogCaptureFixture) -> None:
+    """Published models give a pair of cables one corner pulley: A stays full rank."""
+    import logging
+
+    from cdprfollow.model.cdpr import shared_exit_points
+
+    a = ACROBOT_EXIT_POINTS.copy()
+    a[7] = a[0]  # cables 1 and 8 leave from one point
+    with caplog.at_level(logging.INFO, logger="cdprfollow.model.cdpr"):
+        robot = Cdpr(**_kwargs(exit_points=a))
+    assert shared_exit_points(a) == [(1, 8)]
+    assert "cables 1&8 share an exit point" in caplog.text
+    pose = np.eye(4)
+    pose[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    pose[:3, 3] = [0.6, 0.57, 0.45]
+    assert np.linalg.matrix_rank(robot.jacobian(pose)) == 6
+
+
 @pytest.mark.parametrize(
     ("override", "match"),
     [
@@ -118,8 +136,6 @@ def _kwargs(**over: object) -> dict:
         (dict(anchors=caspr_to_platform(ACROBOT_CASPR_PLATFORM_POINTS)[:7]), "one anchor per"),
         (dict(exit_points=np.where(np.eye(8, 3, dtype=bool), np.nan, ACROBOT_EXIT_POINTS)),
          "finite"),
-        (dict(exit_points=np.vstack([ACROBOT_EXIT_POINTS[:7], ACROBOT_EXIT_POINTS[:1]])),
-         "cables 1 and 8 share"),
         (dict(anchors=np.vstack([caspr_to_platform(ACROBOT_CASPR_PLATFORM_POINTS)[:7],
                                  caspr_to_platform(ACROBOT_CASPR_PLATFORM_POINTS)[2:3]])),
          "anchors: cables 3 and 8 share"),

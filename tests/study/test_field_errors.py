@@ -37,7 +37,8 @@ def _numeric_fields(cls: type = Scenario, prefix: str = "") -> list[tuple[str, o
 
 
 FIELDS = [(p, d) for p, d in _numeric_fields()
-          if p not in ("simulation.seed", "simulation.duration", "trajectory.start_time")]
+          if p not in ("simulation.seed", "simulation.duration", "trajectory.start_time")
+          and d != []]  # an empty list (robot.platform_size: the preset's) has nothing to scale
 
 CASES = [  # found by the fuzzing below: each named an internal function before
     ("sensors.min_range=0.0", "sensors.min_range"),

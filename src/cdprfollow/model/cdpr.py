@@ -31,6 +31,7 @@ tensions) over :mod:`cdprfollow.model.tensions`.
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -48,9 +49,11 @@ from cdprfollow.model.tensions import (
     vertex_tension_margins,
 )
 
-__all__ = ["Cdpr", "TensionFeasibility", "vertex_tension_margin", "vertex_tension_margins"]
+__all__ = ["Cdpr", "TensionFeasibility", "shared_exit_points", "vertex_tension_margin", "vertex_tension_margins"]
 
 Array = NDArray[np.float64]
+
+_log = logging.getLogger(__name__)
 
 _EPS = float(np.finfo(float).eps)
 _COINCIDENT_M = cables.COINCIDENT_M
@@ -77,17 +80,52 @@ def _check_points(name: str, value: ArrayLike) -> Array:
     return arr
 
 
-def _check_distinct(name: str, pts: Array) -> None:
+def _closest_pair(pts: Array) -> tuple[int, int, float]:
+    """The two closest points of ``pts`` (0-based indices, i < j) and their distance (m)."""
     diff = pts[:, None, :] - pts[None, :, :]
     dist = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
     dist[np.diag_indices(len(pts))] = np.inf
-    i, j = (int(k) for k in np.unravel_index(int(np.argmin(dist)), dist.shape))
-    if dist[i, j] < _COINCIDENT_M:
-        i, j = sorted((i, j))
+    i, j = sorted(int(k) for k in np.unravel_index(int(np.argmin(dist)), dist.shape))
+    return i, j, float(dist[i, j])
+
+
+def _check_distinct(name: str, pts: Array) -> None:
+    """Refuse two cables sharing a point of ``pts`` (the anchors: the platform would have a
+    cable pair acting at one point, which the straight-cable model allows, but a coincident
+    anchor is almost always a typing error in a table of platform points)."""
+    i, j, d = _closest_pair(pts)
+    if d < _COINCIDENT_M:
         raise ModelError(
             f"Cdpr.{name}: cables {i + 1} and {j + 1} share the point {pts[i].tolist()} "
             f"(closer than {_COINCIDENT_M} m); give each cable its own point"
         )
+
+
+_NOTED_SHARED: set[tuple[tuple[int, int], ...]] = set()
+"""Shared-exit-point patterns already noted in the log (noted once per process)."""
+
+
+def shared_exit_points(exit_points: ArrayLike) -> list[tuple[int, int]]:
+    """Pairs of cables (1-based, i < j) whose exit points coincide (closer than 1 nm).
+
+    Published models of real robots often give each pair of cables one exit point (one
+    corner pulley per pair, e.g. the CAROCA model in CASPR's library): the straight-cable
+    kinematics and ``A`` stay well defined, since the anchors differ.
+    """
+    a = np.asarray(exit_points, dtype=float)
+    diff = a[:, None, :] - a[None, :, :]
+    dist = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+    close = np.argwhere(np.triu(dist < _COINCIDENT_M, k=1))
+    return [(int(i) + 1, int(j) + 1) for i, j in close]
+
+
+def _note_shared_exit_points(a: Array) -> None:
+    pairs = tuple(shared_exit_points(a))
+    if pairs and pairs not in _NOTED_SHARED:
+        _NOTED_SHARED.add(pairs)
+        shown = ", ".join(f"{i}&{j}" for i, j in pairs)
+        _log.info("Cdpr.exit_points: cables %s share an exit point (allowed: their anchors "
+                  "differ)", shown)
 
 
 def _check_positive_scalar(name: str, value: float) -> float:
@@ -234,7 +272,7 @@ class Cdpr:
                 f"Cdpr.anchors: expected one anchor per cable, i.e. shape ({m}, 3) to match "
                 f"exit_points, got {b.shape}"
             )
-        _check_distinct("exit_points", a)
+        _note_shared_exit_points(a)
         _check_distinct("anchors", b)
         mass = _check_positive_scalar("mass", self.mass)
         com = _check_vector("Cdpr.center_of_mass", self.center_of_mass, 3, "m, in F_p")

@@ -137,6 +137,105 @@ def acrobot(mass: float = 2.5, stiffness: float = 20000.0) -> Cdpr:
     )
 
 
+# ------------------------------------------------------------------- your own robot
+
+
+def to_platform_frame(points: np.ndarray, offset: np.ndarray | None = None,
+                      axes: np.ndarray | None = None) -> np.ndarray:
+    """Points given in a platform frame of the user's choice, expressed in F_p.
+
+    Published tables often use a centre-origin, z-up platform frame, while F_p has its
+    origin at the bottom-face centre and z_p down (docs/robots.md). The user's frame F_u is
+    stated by its origin in F_p (``offset``) and its axes in F_p (the rows of ``axes``), so
+    a point of coordinates ``c`` in F_u is, in F_p::
+
+        b = offset + axesᵀ c        (row k of axes: the k-th axis of F_u, in F_p)
+
+    Args:
+        points: (m, 3) points in F_u (m).
+        offset: (3,) origin of F_u in F_p (m); default the origin of F_p.
+        axes: (3, 3) rows: the axes of F_u in F_p, orthonormal and right-handed; default
+            the identity (F_u is F_p).
+
+    Returns:
+        (m, 3) points in F_p (m); ``points`` itself when F_u is F_p.
+
+    Raises:
+        ModelError: ``axes`` is not a rotation (orthonormal rows, determinant +1).
+    """
+    pts = np.asarray(points, dtype=float)
+    if offset is None and axes is None:
+        return pts
+    o = np.zeros(3) if offset is None else np.asarray(offset, dtype=float).reshape(3)
+    r = np.eye(3) if axes is None else np.asarray(axes, dtype=float).reshape(3, 3)
+    check_frame_axes(r)
+    return o + pts @ r
+
+
+def check_frame_axes(axes: np.ndarray, tol: float = 1e-6) -> None:
+    """Refuse frame axes that are not a rotation (rows orthonormal within ``tol``, det +1).
+
+    Raises:
+        ModelError: naming what is wrong (not orthonormal, or left-handed).
+    """
+    r = np.asarray(axes, dtype=float)
+    if r.shape != (3, 3) or not np.all(np.isfinite(r)):
+        raise ModelError(f"frame axes: expected a 3×3 array of numbers, got shape {r.shape}")
+    if np.abs(r @ r.T - np.eye(3)).max() > tol:
+        raise ModelError("frame axes: the rows must be orthonormal (unit axes at right "
+                         "angles), got " + str(np.round(r, 6).tolist()))
+    if np.linalg.det(r) < 0.0:
+        raise ModelError("frame axes: a left-handed frame; flip one axis (F_p is "
+                         "right-handed)")
+
+
+def custom_robot(exit_points: np.ndarray, anchors: np.ndarray, *, mass: float,
+                 center_of_mass: np.ndarray, stiffness: float | np.ndarray,
+                 tension_min: float, tension_max: float,
+                 platform_size: tuple[float, float, float] | None,
+                 anchor_frame_offset: np.ndarray | None = None,
+                 anchor_frame_axes: np.ndarray | None = None) -> Cdpr:
+    """A robot from its published geometry (a scenario's ``[robot]`` without ``preset``).
+
+    Args:
+        exit_points: (m, 3) cable exit points in F_w (m); two cables may share one.
+        anchors: (m, 3) anchors in the user's platform frame (m), see
+            :func:`to_platform_frame`.
+        mass: platform mass (kg).
+        center_of_mass: (3,) centre of mass in F_p (m).
+        stiffness: EA of every cable, or one per cable (N).
+        tension_min: lowest admissible tension (N).
+        tension_max: highest admissible tension (N).
+        platform_size: the platform box along x_p, y_p, z_p (m), or None.
+        anchor_frame_offset: origin of the anchors' frame in F_p (m).
+        anchor_frame_axes: the anchors' frame axes in F_p (rows).
+
+    Returns:
+        The robot model.
+
+    Raises:
+        ModelError: a value the model refuses (counts, coincident anchors, …).
+    """
+    return Cdpr(
+        exit_points=np.asarray(exit_points, dtype=float),
+        anchors=to_platform_frame(anchors, anchor_frame_offset, anchor_frame_axes),
+        mass=mass, center_of_mass=np.asarray(center_of_mass, dtype=float),
+        stiffness=np.asarray(stiffness, dtype=float),  # a scalar is broadcast by Cdpr
+        tension_min=tension_min, tension_max=tension_max, platform_size=platform_size,
+    )
+
+
+def describe(robot: Cdpr) -> str:
+    """One line of a robot's size: cables, frame extent (the exit points' bounding box,
+    m) and platform box (m)."""
+    lo, hi = robot.exit_points.min(axis=0), robot.exit_points.max(axis=0)
+    ext = " × ".join(f"{v:.3g}" for v in hi - lo)
+    box = ("unknown" if robot.platform_size is None
+           else " × ".join(f"{v:.3g}" for v in robot.platform_size) + " m")
+    return (f"{robot.n_cables} cables, frame {ext} m (exit points' extent), platform {box}, "
+            f"{robot.tension_min:g}–{robot.tension_max:g} N")
+
+
 # ---------------------------------------------------------------------------- registry
 
 

@@ -48,10 +48,29 @@ def _rng_streams(seed: int) -> dict[str, np.random.Generator]:
 
 
 def nominal_robot(s: Scenario) -> Cdpr:
-    """The controller's model of the robot (as designed)."""
-    base = robots.build_robot(s.robot.preset, mass=s.robot.mass, stiffness=s.robot.stiffness)
-    return dataclasses.replace(base, center_of_mass=np.asarray(s.robot.center_of_mass),
-                               tension_min=s.robot.tension_min, tension_max=s.robot.tension_max)
+    """The controller's model of the robot (as designed): the preset of ``robot.preset``, or
+    the scenario's own geometry when ``robot.exit_points`` is given (docs/robots.md), with
+    the scenario's mass, centre of mass, stiffness, tension limits and platform box."""
+    r = s.robot
+    size = None if not r.platform_size else (r.platform_size[0], r.platform_size[1],
+                                             r.platform_size[2])
+    if r.custom:
+        return robots.custom_robot(
+            np.asarray(r.exit_points, dtype=float), np.asarray(r.anchors, dtype=float),
+            mass=r.mass, center_of_mass=np.asarray(r.center_of_mass, dtype=float),
+            stiffness=np.asarray(r.stiffness, dtype=float), tension_min=r.tension_min,
+            tension_max=r.tension_max, platform_size=size,
+            anchor_frame_offset=np.asarray(r.anchor_frame_offset, dtype=float),
+            anchor_frame_axes=np.asarray(r.anchor_frame_axes, dtype=float))
+    if isinstance(r.stiffness, list):  # one EA per cable: the preset's geometry, then these
+        base = robots.build_robot(r.preset, mass=r.mass, stiffness=r.stiffness[0])
+        base = dataclasses.replace(base, stiffness=np.asarray(r.stiffness, dtype=float))
+    else:
+        base = robots.build_robot(r.preset, mass=r.mass, stiffness=r.stiffness)
+    if size is not None:
+        base = dataclasses.replace(base, platform_size=size)
+    return dataclasses.replace(base, center_of_mass=np.asarray(r.center_of_mass),
+                               tension_min=r.tension_min, tension_max=r.tension_max)
 
 
 def build_surface(s: Scenario) -> Surface:
@@ -271,7 +290,9 @@ def _section(prefix: str, names: str) -> tuple[str, ...]:
 
 
 BUILD_STEPS: dict[str, tuple[str, ...]] = {
-    "robot": _section("robot", "preset mass stiffness center_of_mass tension_min tension_max"),
+    "robot": _section("robot", "preset exit_points anchors anchor_frame_offset "
+                               "anchor_frame_axes platform_size mass stiffness center_of_mass "
+                               "tension_min tension_max"),
     "true robot": _section("robot.errors", "exit_point_std anchor_std stiffness_rel_std"),
     "plant": (("robot.errors.length_offset_std", "initial.position", "initial.rpy_deg")
               + _section("plant", "model physics_period damping_time winch_time_constant "

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import math
+import types
 import typing
 from dataclasses import asdict, dataclass, field
 from typing import Any, Literal
@@ -53,11 +54,30 @@ class RobotErrors:
 
 @dataclass
 class RobotConfig:
-    """The CDPR: geometry from a preset, mass properties, cables."""
+    """The CDPR: a preset's geometry or your own (docs/robots.md), mass properties, cables."""
 
     preset: str = _f("acrobot", "-", "robot geometry, a preset of cdprfollow.model.robots "
                      "(built in: 'acrobot', docs/design.md §3: ACROBOT exit points, anchors on "
-                     "the paper's 0.18×0.18×0.15 m platform)", "derived")
+                     "the paper's 0.18×0.18×0.15 m platform; `cdpr-follow robots` lists them); "
+                     "not used when `exit_points` is given (giving both is refused)", "derived")
+    exit_points: list[list[float]] = _f([], "m", "your own robot (docs/robots.md): the cables' "
+                                        "exit points a_i in F_w, one [x, y, z] per cable (≥ 6; "
+                                        "two cables may share one); empty: the preset's",
+                                        "chosen")
+    anchors: list[list[float]] = _f([], "m", "your own robot: the cables' anchors b_i on the "
+                                    "platform, one per exit point, in F_p or in the frame of "
+                                    "`anchor_frame_offset`/`anchor_frame_axes`", "chosen")
+    anchor_frame_offset: list[float] = _f([0.0, 0.0, 0.0], "m", "origin of the anchors' frame "
+                                          "in F_p (a centre-origin table of a platform of "
+                                          "height h: [0, 0, -h/2])", "chosen")
+    anchor_frame_axes: list[list[float]] = _f(
+        [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], "1", "rows: the x, y, z axes of "
+        "the anchors' frame in F_p (orthonormal, right-handed); a z-up table: "
+        "[[1,0,0],[0,-1,0],[0,0,-1]]", "chosen")
+    platform_size: list[float] = _f([], "m", "platform box along x_p, y_p, z_p (F_p: origin "
+                                    "at the bottom-face centre, z_p down), the body the "
+                                    "camera sees; needed with `exit_points`; empty: the "
+                                    "preset's", "chosen")
     mass: float = _f(5.0, "kg", "platform mass (not published: a few kg for an aluminium "
                      "platform with three sensors, a tag and wiring; a suspended robot's tensions "
                      "scale with it)", "chosen",
@@ -65,14 +85,20 @@ class RobotConfig:
     center_of_mass: list[float] = _f([0.0, 0.0, -0.075], "m",
                                      "centre of mass in F_p (mid-height of the platform)",
                                      "chosen")
-    stiffness: float = _f(20000.0, "N", "axial stiffness EA of each cable (EA/L of 15–25 kN/m "
-                          "over the workspace)", "chosen", minimum=0.0, exclusive_minimum=True)
+    stiffness: float | list[float] = _f(20000.0, "N", "axial stiffness EA of each cable (EA/L "
+                                        "of 15–25 kN/m over the workspace), or one per cable",
+                                        "chosen", minimum=0.0, exclusive_minimum=True)
     tension_min: float = _f(0.0, "N", "lowest admissible cable tension", "paper", minimum=0.0)
     tension_max: float = _f(80.0, "N", "highest admissible cable tension", "paper",
                             minimum=0.0, exclusive_minimum=True)
     tension_margin: float = _f(2.0, "N", "tensions must stay in [tension_min + margin, "
                                "tension_max] (taut cables)", "chosen", minimum=0.0)
     errors: RobotErrors = field(default_factory=RobotErrors)
+
+    @property
+    def custom(self) -> bool:
+        """Whether the geometry is the scenario's own (``exit_points`` given)."""
+        return bool(self.exit_points)
 
 
 @dataclass
@@ -420,6 +446,8 @@ class Scenario:
 def _type_name(tp: Any) -> str:
     """How messages and the reference name a field type ("a number", "one of …")."""
     origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(_type_name(a) for a in typing.get_args(tp))
     if origin is Literal:
         return "one of " + ", ".join(repr(a) for a in typing.get_args(tp))
     if origin is list:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import types
 import typing
 from typing import Any, Literal
 
@@ -27,6 +28,18 @@ def _describe(value: Any) -> str:
 
 def _convert(value: Any, tp: Any, path: str, meta: dict[str, Any]) -> Any:
     origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):  # a number or a list: chosen by the value
+        arms = typing.get_args(tp)
+        lists = [a for a in arms if typing.get_origin(a) is list]
+        others = [a for a in arms if typing.get_origin(a) is not list]
+        arm = lists[0] if isinstance(value, list) and lists else (others or lists)[0]
+        try:
+            return _convert(value, arm, path, meta)
+        except ScenarioError:
+            if isinstance(value, list) or (others and isinstance(value, (int, float))):
+                raise  # the right kind of value, out of range: say so
+            raise ScenarioError(f"{path}: expected {_type_name(tp)}, "
+                                f"got {_describe(value)}") from None
     if origin is Literal:
         allowed = typing.get_args(tp)
         if value not in allowed:
@@ -111,27 +124,16 @@ def _validate_semantics(s: Scenario) -> None:
         if len(v) != n:
             raise ScenarioError(f"{path}: expected {n} numbers, got {len(v)}")
 
-    from cdprfollow.model import robots  # numpy and the model: imported when validating
-
-    try:
-        robots.get_preset(s.robot.preset)
-    except ModelError:
-        known = ", ".join(repr(n) for n in robots.preset_names())
-        raise ScenarioError(f"robot.preset: expected one of {known} (the registered robot "
-                            f"presets), got {_describe(s.robot.preset)}") from None
     vec("robot.center_of_mass", s.robot.center_of_mass)
     vec("initial.position", s.initial.position)
     vec("initial.rpy_deg", s.initial.rpy_deg)
+    _validate_robot(s)
     vec("camera.position", s.camera.position)
     vec("camera.look_at", s.camera.look_at)
     vec("tags.mp_position", s.tags.mp_position)
     vec("tags.start.xy", s.tags.start.xy, 2)
     vec("tags.target.xy", s.tags.target.xy, 2)
     vec("tags.reference.xy", s.tags.reference.xy, 2)
-    if s.robot.tension_min + s.robot.tension_margin >= s.robot.tension_max:
-        raise ScenarioError(
-            f"robot.tension_max: expected more than tension_min + tension_margin = "
-            f"{s.robot.tension_min + s.robot.tension_margin:g} N, got {s.robot.tension_max:g} N")
     pos = s.sensors.positions
     if len(pos) < 3:
         raise ScenarioError(f"sensors.positions: expected at least 3 sensors, got {len(pos)}")
@@ -172,8 +174,119 @@ def _validate_semantics(s: Scenario) -> None:
                             f"{s.simulation.duration:g} s, got {s.trajectory.start_time:g} s")
 
 
+def _validate_robot(s: Scenario) -> None:
+    """The robot's own checks: a known preset, or a whole geometry of your own
+    (docs/robots.md) whose counts match, with ≥ 6 cables, distinct anchors, a platform
+    smaller than the frame and a full-rank A at the initial pose."""
+    import numpy as np
+
+    from cdprfollow.model import robots, spatial  # numpy and the model: imported when validating
+
+    r = s.robot
+    if not r.custom:
+        if r.anchors:
+            raise ScenarioError("robot.anchors: given without robot.exit_points; give both "
+                                "(your own robot) or neither (robot.preset)")
+        try:
+            robots.get_preset(r.preset)
+        except ModelError:
+            known = ", ".join(repr(n) for n in robots.preset_names())
+            raise ScenarioError(f"robot.preset: expected one of {known} (the registered robot "
+                                f"presets), got {_describe(r.preset)}") from None
+        m = robots.build_robot(r.preset, mass=r.mass, stiffness=20000.0).n_cables
+        exit_points = None
+    else:
+        m = len(r.exit_points)
+        for i, p in enumerate(r.exit_points):
+            if len(p) != 3:
+                raise ScenarioError(f"robot.exit_points[{i}]: expected 3 numbers, got {len(p)}")
+        if m < 6:
+            raise ScenarioError(f"robot.exit_points: a 6-DoF platform needs at least 6 cables, "
+                                f"got {m}")
+        if len(r.anchors) != m:
+            raise ScenarioError(f"robot.anchors: expected one anchor per exit point ({m}), "
+                                f"got {len(r.anchors)}")
+        for i, p in enumerate(r.anchors):
+            if len(p) != 3:
+                raise ScenarioError(f"robot.anchors[{i}]: expected 3 numbers, got {len(p)}")
+        if not r.platform_size:
+            raise ScenarioError("robot.platform_size: expected 3 lengths (m) with "
+                                "robot.exit_points (the platform box), got none")
+        exit_points = np.asarray(r.exit_points, dtype=float)
+    if r.platform_size:
+        vec3 = r.platform_size
+        if len(vec3) != 3 or min(vec3) <= 0.0:
+            raise ScenarioError(f"robot.platform_size: expected 3 lengths > 0 (m), "
+                                f"got {_describe(vec3)}")
+    if len(r.anchor_frame_offset) != 3:
+        raise ScenarioError(f"robot.anchor_frame_offset: expected 3 numbers, "
+                            f"got {len(r.anchor_frame_offset)}")
+    axes = r.anchor_frame_axes
+    if len(axes) != 3 or any(len(row) != 3 for row in axes):
+        raise ScenarioError("robot.anchor_frame_axes: expected 3 rows of 3 numbers (the "
+                            "frame's x, y, z axes in F_p)")
+    try:
+        robots.check_frame_axes(np.asarray(axes, dtype=float))
+    except ModelError as exc:
+        raise ScenarioError(f"robot.anchor_frame_axes: {str(exc).removeprefix('frame axes: ')}"
+                            ) from None
+    default_frame = (r.anchor_frame_offset == [0.0, 0.0, 0.0]
+                     and np.array_equal(axes, np.eye(3)))
+    if not r.custom and not default_frame:
+        raise ScenarioError("robot.anchor_frame_offset, robot.anchor_frame_axes: they place "
+                            "robot.anchors, which a preset does not take; remove them")
+    if isinstance(r.stiffness, list) and len(r.stiffness) != m:
+        raise ScenarioError(f"robot.stiffness: expected one number or one per cable ({m}), "
+                            f"got {len(r.stiffness)}")
+    if r.tension_min + r.tension_margin >= r.tension_max:
+        raise ScenarioError(
+            f"robot.tension_max: expected more than tension_min + tension_margin = "
+            f"{r.tension_min + r.tension_margin:g} N, got {r.tension_max:g} N")
+    if exit_points is None:
+        return
+    anchors = robots.to_platform_frame(np.asarray(r.anchors, dtype=float),
+                                       np.asarray(r.anchor_frame_offset, dtype=float),
+                                       np.asarray(axes, dtype=float))
+    diff = anchors[:, None, :] - anchors[None, :, :]
+    dist = np.linalg.norm(diff, axis=2) + np.diag(np.full(m, np.inf))
+    if dist.min() < 1e-6:
+        i, j = sorted(int(k) for k in np.unravel_index(int(np.argmin(dist)), dist.shape))
+        raise ScenarioError(f"robot.anchors: cables {i + 1} and {j + 1} share the anchor "
+                            f"{r.anchors[i]} (closer than 1 µm); give each cable its own point")
+    extent = exit_points.max(axis=0) - exit_points.min(axis=0)
+    size = r.platform_size
+    if size[0] >= extent[0] or size[1] >= extent[1]:
+        raise ScenarioError(f"robot.platform_size: the platform ({size[0]:g} × {size[1]:g} m) "
+                            f"is not smaller than the frame (exit points span "
+                            f"{extent[0]:.3g} × {extent[1]:.3g} m)")
+    roll, pitch, yaw = np.radians(s.initial.rpy_deg)
+    rot = (spatial.rotation_about([0, 0, 1], yaw) @ spatial.rotation_about([0, 1, 0], pitch)
+           @ spatial.rotation_about([1, 0, 0], roll) @ np.diag([1.0, -1.0, -1.0]))
+    pose = spatial.make_pose(rot, s.initial.position)
+    try:
+        robot = robots.custom_robot(
+            exit_points, np.asarray(r.anchors, dtype=float), mass=r.mass,
+            center_of_mass=np.asarray(r.center_of_mass, dtype=float),
+            stiffness=np.asarray(r.stiffness, dtype=float),
+            tension_min=r.tension_min, tension_max=r.tension_max,
+            platform_size=(size[0], size[1], size[2]),
+            anchor_frame_offset=np.asarray(r.anchor_frame_offset, dtype=float),
+            anchor_frame_axes=np.asarray(axes, dtype=float))
+        sv = np.linalg.svd(robot.jacobian(pose), compute_uv=False)
+    except ModelError as exc:
+        raise ScenarioError(f"robot.exit_points, robot.anchors: {exc}") from None
+    if sv[-1] < 1e-9 * max(sv[0], 1e-12):
+        raise ScenarioError(f"robot.exit_points, robot.anchors: A is degenerate at the initial "
+                            f"pose (rank {int(np.sum(sv > 1e-9 * sv[0]))} < 6): the cables "
+                            f"cannot move the platform in every direction")
+
+
 def scenario_from_dict(data: dict[str, Any]) -> Scenario:
     """Validate a nested dict (as read from TOML) into a :class:`Scenario`."""
+    robot = data.get("robot")
+    if isinstance(robot, dict) and "preset" in robot and "exit_points" in robot:
+        raise ScenarioError("robot.preset: give either a preset or your own robot "
+                            "(robot.exit_points, robot.anchors, …), not both")
     scenario = _build(Scenario, data)
     _validate_semantics(scenario)
     return scenario
