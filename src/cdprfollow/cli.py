@@ -192,6 +192,18 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_robots(args: argparse.Namespace) -> int:
+    from cdprfollow.model import robots
+
+    for name in robots.preset_names():
+        preset = robots.get_preset(name)
+        print(f"{name:12s} {robots.describe(preset.build())}")
+        print(f"{'':12s} source: {preset.source}")
+    print("Your own robot: give robot.exit_points, robot.anchors, robot.platform_size … in a "
+          "scenario (docs/robots.md).")
+    return 0
+
+
 def _cmd_camera_accuracy(args: argparse.Namespace) -> int:
     from cdprfollow.errors import ScenarioError
     from cdprfollow.study import rundir
@@ -399,6 +411,15 @@ def _add_scenarios_parser(sub: Any) -> None:
     sc.set_defaults(func=_cmd_scenarios)
 
 
+def _add_robots_parser(sub: Any) -> None:
+    """The ``robots`` subcommand."""
+    rb = sub.add_parser("robots", help="list the built-in robots (presets), their size and source",
+                        description="List the robot presets a scenario's robot.preset can name, "
+                                    "with their size (cables, frame extent, platform box, "
+                                    "tension limits) and the source of their numbers.")
+    rb.set_defaults(func=_cmd_robots)
+
+
 def _add_compare_parser(sub: Any) -> None:
     """The ``compare`` subcommand."""
     cmp_ = sub.add_parser("compare", help="run several fusion laws on the same scenario and seeds",
@@ -487,6 +508,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run_parser(sub)
     _add_replay_parser(sub)
     _add_scenarios_parser(sub)
+    _add_robots_parser(sub)
     _add_compare_parser(sub)
     _add_sweep_parser(sub)
     _add_camera_accuracy_parser(sub)
@@ -519,7 +541,7 @@ def main(argv: list[str] | None = None) -> int:
         return _dispatch(args)
 
 
-_COMMANDS = ("run", "replay", "scenarios", "compare", "sweep", "camera-accuracy", "ros2")
+_COMMANDS = ("run", "replay", "scenarios", "robots", "compare", "sweep", "camera-accuracy", "ros2")
 
 
 def _dispatch(args: argparse.Namespace) -> int:

@@ -133,3 +133,15 @@ def test_cogiro_from_its_published_table_runs_end_to_end(cogiro_run) -> None:
     assert result.metrics["completed"], result.metrics
     assert not failed, (failed, {k: result.metrics[k] for k in (
         "settling_time_s", "final_distance_error_mm", "reconvergence_time_s")})
+
+
+def test_robots_command_lists_each_preset_with_size_and_source(capsys) -> None:
+    from cdprfollow.cli import main
+
+    assert main(["robots"]) == 0
+    out = capsys.readouterr().out
+    for name in robots.preset_names():
+        assert f"\n{name} " in "\n" + out
+    assert "8 cables, frame 1.05 × 1.05 m (exit points at z = 1.165 m), platform 0.18 × 0.18 × " \
+           "0.15 m, 0–80 N" in out
+    assert "source: ACROBOT" in out

@@ -229,10 +229,11 @@ def describe(robot: Cdpr) -> str:
     """One line of a robot's size: cables, frame extent (the exit points' bounding box,
     m) and platform box (m)."""
     lo, hi = robot.exit_points.min(axis=0), robot.exit_points.max(axis=0)
-    ext = " × ".join(f"{v:.3g}" for v in hi - lo)
+    z = f"{lo[2]:.4g} m" if hi[2] - lo[2] < 5e-4 else f"{lo[2]:.4g}–{hi[2]:.4g} m"
     box = ("unknown" if robot.platform_size is None
            else " × ".join(f"{v:.3g}" for v in robot.platform_size) + " m")
-    return (f"{robot.n_cables} cables, frame {ext} m (exit points' extent), platform {box}, "
+    return (f"{robot.n_cables} cables, frame {hi[0] - lo[0]:.3g} × {hi[1] - lo[1]:.3g} m "
+            f"(exit points at z = {z}), platform {box}, "
             f"{robot.tension_min:g}–{robot.tension_max:g} N")
 
 
