@@ -145,3 +145,12 @@ def test_robots_command_lists_each_preset_with_size_and_source(capsys) -> None:
     assert "8 cables, frame 1.05 × 1.05 m (exit points at z = 1.165 m), platform 0.18 × 0.18 × " \
            "0.15 m, 0–80 N" in out
     assert "source: ACROBOT" in out
+
+
+def test_own_geometry_round_trips_through_the_saved_scenario() -> None:
+    """A run directory's scenario.json (every field) loads back: replay and sweeps read it."""
+    s = scenario_from_dict(_acrobot_table())
+    assert s.robot.preset == ""
+    again = scenario_from_dict(s.to_dict())
+    assert again.to_dict() == s.to_dict()
+    assert scenario_from_dict(load_scenario("acrobot").to_dict()).robot.preset == "acrobot"

@@ -5,7 +5,9 @@ builds it with :func:`build_robot`. Each :class:`RobotPreset` holds a builder
 ``build(mass=…, stiffness=…) -> Cdpr`` and a one-line source of its numbers; the robot it
 builds carries its own platform box (:attr:`Cdpr.platform_size`), which the simulation
 draws. Adding a robot is one call to :func:`register` (or one entry in the built-in list at
-the end of this module).
+the end of this module). A scenario may instead give its robot's whole geometry (exit points,
+anchors in a platform frame of its choice, platform box): :func:`custom_robot` builds it,
+:func:`to_platform_frame` maps a published table's platform points into F_p (docs/robots.md).
 
 ``acrobot`` is the 8-cable suspended CDPR of the paper (ACROBOT, IRT Jules Verne; Rousseau
 et al., ICRA 2023, §III-A). Provenance of its numbers (docs/design.md §3):

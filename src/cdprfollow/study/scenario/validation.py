@@ -284,10 +284,12 @@ def _validate_robot(s: Scenario) -> None:
 def scenario_from_dict(data: dict[str, Any]) -> Scenario:
     """Validate a nested dict (as read from TOML) into a :class:`Scenario`."""
     robot = data.get("robot")
-    if isinstance(robot, dict) and "preset" in robot and "exit_points" in robot:
+    if isinstance(robot, dict) and robot.get("preset") and robot.get("exit_points"):
         raise ScenarioError("robot.preset: give either a preset or your own robot "
                             "(robot.exit_points, robot.anchors, …), not both")
     scenario = _build(Scenario, data)
+    if scenario.robot.custom:
+        scenario.robot.preset = ""  # no preset: the scenario's own geometry (saved as such)
     _validate_semantics(scenario)
     return scenario
 
