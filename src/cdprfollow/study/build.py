@@ -136,6 +136,98 @@ def fault_injector(s: Scenario) -> FaultInjector | None:
                           for f in s.faults], len(s.sensors.positions))
 
 
+def camera_intrinsics(s: Scenario) -> dict[str, Any]:
+    """The camera's resolution and intrinsics from ``camera.*``: ``width``, ``height``, ``fx``,
+    ``fy``, ``cx``, ``cy`` (px), the fields of :class:`CameraSpec` they set.
+
+    ``camera.focal_length`` (one value or [f_x, f_y]) or ``camera.fov_deg`` (horizontal,
+    ``f = (W/2) / tan(fov/2)``, square pixels), not both; neither: 566 px (the default lens).
+    ``camera.principal_point`` defaults to the image centre ``((W − 1)/2, (H − 1)/2)``.
+
+    Raises:
+        ScenarioError: on inconsistent input, naming the field.
+    """
+    c = s.camera
+    if len(c.resolution) != 2:
+        raise ScenarioError(f"camera.resolution: expected [width, height] in px, got "
+                            f"{c.resolution}")
+    width, height = c.resolution
+    if c.focal_length and c.fov_deg > 0.0:
+        raise ScenarioError("camera.focal_length, camera.fov_deg: give the intrinsics or a "
+                            "field of view, not both")
+    if c.focal_length:
+        if len(c.focal_length) not in (1, 2):
+            raise ScenarioError(f"camera.focal_length: expected [f] or [f_x, f_y] in px, got "
+                                f"{c.focal_length}")
+        fx, fy = c.focal_length[0], c.focal_length[-1]
+    elif c.fov_deg > 0.0:
+        fx = fy = 0.5 * width / math.tan(math.radians(0.5 * c.fov_deg))
+    else:
+        fx = fy = CameraSpec.fx
+    if c.principal_point:
+        if len(c.principal_point) != 2:
+            raise ScenarioError(f"camera.principal_point: expected [c_x, c_y] in px, got "
+                                f"{c.principal_point}")
+        cx, cy = c.principal_point
+        if not (0.0 <= cx <= width - 1 and 0.0 <= cy <= height - 1):
+            raise ScenarioError(f"camera.principal_point: ({cx:g}, {cy:g}) px is outside the "
+                                f"{width}×{height} image")
+    else:
+        cx, cy = 0.5 * (width - 1), 0.5 * (height - 1)
+    if len(c.distortion) > 5:
+        raise ScenarioError(f"camera.distortion: expected at most 5 coefficients (k1, k2, p1, "
+                            f"p2, k3), got {len(c.distortion)}")
+    if len(c.up) != 3:
+        raise ScenarioError(f"camera.up: expected a 3-vector, got {c.up}")
+    return {"width": width, "height": height, "fx": float(fx), "fy": float(fy),
+            "cx": float(cx), "cy": float(cy)}
+
+
+def camera_spec(s: Scenario) -> CameraSpec:
+    """The camera's geometry, intrinsics and error magnitudes from ``camera.*`` (before the
+    calibration errors :func:`build_camera` sets)."""
+    spec = CameraSpec(pose=look_at(s.camera.position, s.camera.look_at, s.camera.up),
+                      period=s.camera.period, latency=s.camera.latency,
+                      **camera_intrinsics(s))
+    return spec.scaled(bias=s.camera.error_scale, noise=s.camera.error_scale)
+
+
+def check_camera_view(s: Scenario, spec: CameraSpec, tags: dict[str, np.ndarray],
+                      mp_pose: np.ndarray, reference: np.ndarray | None = None) -> None:
+    """Refuse, before the run, a tag the camera cannot see at the start: its centre, projected
+    with the nominal intrinsics, behind the camera or outside the image.
+
+    Args:
+        s: the scenario (for the field names).
+        spec: the camera.
+        tags: true ʷT_tag of the start and target tags.
+        mp_pose: ʷT_tag of the platform tag at the initial pose.
+        reference: ʷT_ref of the reference tag (the rendered camera's), or None.
+
+    Raises:
+        ScenarioError: naming the tag's field.
+    """
+    cw = spatial.se3_inv(spec.pose)
+    where = {"start": ("tags.start.xy", tags["start"]), "target": ("tags.target.xy",
+                                                                    tags["target"]),
+             "mp": ("tags.mp_position, initial.position", mp_pose)}
+    if reference is not None:
+        where["reference"] = ("tags.reference.xy", reference)
+    for name, (key, pose) in where.items():
+        p = cw[:3, :3] @ pose[:3, 3] + cw[:3, 3]
+        w = pose[:3, 3]
+        shown = f"the {name} tag at ({w[0]:.3g}, {w[1]:.3g}, {w[2]:.3g}) m"
+        if not p[2] > spec.min_depth:
+            raise ScenarioError(f"{key}: {shown} is behind the camera (camera.position, "
+                                f"camera.look_at)")
+        u = spec.fx * p[0] / p[2] + spec.cx
+        v = spec.fy * p[1] / p[2] + spec.cy
+        if not (0.0 <= u <= spec.width - 1 and 0.0 <= v <= spec.height - 1):
+            raise ScenarioError(f"{key}: {shown} is outside the camera's image (at ({u:.0f}, "
+                                f"{v:.0f}) px of {spec.width}×{spec.height}; move the tag or "
+                                f"camera.position, camera.look_at)")
+
+
 def build_camera(s: Scenario, spec: CameraSpec, surface: Surface,
                  rng: np.random.Generator, robot: Cdpr | None = None) -> Camera:
     """The camera of ``camera.model``: the statistical model, or rendered frames with a real
@@ -160,6 +252,7 @@ def build_camera(s: Scenario, spec: CameraSpec, surface: Surface,
                                 "pip install 'cdpr-follow[camera]'") from exc
         reference = tag_pose_on_surface(surface, s.tags.reference.xy, s.tags.reference.yaw_deg)
         render = RenderSpec(noise_std=c.pixel_noise * k, blur_sigma=c.blur,
+                            true_distortion=tuple(c.distortion), family=c.tag_family,
                             reference_position_std=c.reference_position_std * k,
                             reference_rotation_std=math.radians(c.reference_rotation_std_deg)
                             * k)
@@ -278,7 +371,8 @@ BUILD_STEPS: dict[str, tuple[str, ...]] = {
                                   "tension_limit sensor_geometry")),
     "sensors": _section("sensors", "positions kind cone_half_angle_deg noise_std quantum "
                                    "calibration_std period latency min_range max_range"),
-    "camera": (_section("camera", "position look_at period latency error_scale pixel_noise "
+    "camera": (_section("camera", "resolution focal_length principal_point fov_deg "
+                                  "distortion tag_family up position look_at period latency error_scale pixel_noise "
                                   "focal_std principal_point_std distortion_std print_size_std "
                                   "mount_position_std mount_rotation_std_deg "
                                   "reference_position_std reference_rotation_std_deg blur")
@@ -395,11 +489,13 @@ def _build_experiment(s: Scenario) -> Experiment:
         positions = np.asarray(sc.positions, dtype=float)
         sensors = DistanceSensorArray(positions, spec, rng=rng["sensors"])
     with _Step("camera"):
-        cam_spec = CameraSpec(pose=look_at(s.camera.position, s.camera.look_at),
-                              period=s.camera.period, latency=s.camera.latency)
-        cam_spec = cam_spec.scaled(bias=s.camera.error_scale, noise=s.camera.error_scale)
-        camera = build_camera(s, cam_spec, surface, rng["camera"], true_robot)
+        cam_spec = camera_spec(s)
         mounting = mp_tag_mounting(s)
+        reference = (tag_pose_on_surface(surface, s.tags.reference.xy,
+                                         s.tags.reference.yaw_deg)
+                     if s.camera.model == "rendered" else None)
+        check_camera_view(s, cam_spec, tags, initial_pose(s) @ mounting, reference)
+        camera = build_camera(s, cam_spec, surface, rng["camera"], true_robot)
     with _Step("world"):
         world = World(plant=plant, surface=surface, sensors=sensors, camera=camera,
                       tag_poses=tags, mp_tag_mounting=mounting,

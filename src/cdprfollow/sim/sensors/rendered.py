@@ -3,15 +3,15 @@
 Where :class:`~cdprfollow.sim.sensors.camera.StatisticalCamera` draws pose errors from a model,
 this camera produces them the way the paper's pipeline does:
 
-1. **Render** a 640 × 480 grayscale frame from the *true* camera (pose, intrinsics, radial
-   distortion) of every tag in view. A planar tag is an exact homography of its bitmap (the
-   36h11 bitmaps come from OpenCV's AprilTag dictionary), warped with the projections of its
-   four outer corners (distortion is applied to the corners, so it is exact at the corners and
+1. **Render** a grayscale frame (the spec's resolution, 640 × 480 by default) from the *true*
+   camera (pose, intrinsics, lens distortion) of every tag in view. A planar tag is an exact
+   homography of its bitmap (the bitmaps of ``RenderSpec.family``, 36h11 by default, come from
+   OpenCV's AprilTag dictionary), warped with the projections of its four outer corners (distortion is applied to the corners, so it is exact at the corners and
    first-order inside a tag of ≈ 30 px). The platform's body, an opaque box, is drawn in the
    same far-to-near order, so it hides the world tags behind it (they are then not detected)
    and carries the platform tag on its face. Then the lens blur (Gaussian, 0.7 px by
    default), sensor noise (Gaussian, gray levels) and an exposure gain.
-2. **Detect** with OpenCV's ArUco detector on ``DICT_APRILTAG_36h11`` with sub-pixel corner
+2. **Detect** with OpenCV's ArUco detector on that family's dictionary with sub-pixel corner
    refinement.
 3. **Estimate each tag's pose** from its four corners with ``solvePnPGeneric`` and
    ``SOLVEPNP_IPPE_SQUARE``, using the *estimated* intrinsics and distortion (a calibration
@@ -50,10 +50,14 @@ from cdprfollow.model.spatial import make_pose, se3_inv, so3_exp
 Array = NDArray[np.float64]
 
 TAG_IDS: dict[str, int] = {"reference": 0, "start": 1, "target": 2, "mp": 3}
-"""36h11 ids of the tags of the built-in experiment; other names get ids from 10 on."""
+"""Tag ids of the tags of the built-in experiment; other names get ids from 10 on."""
 
-_CELLS_BLACK = 8   # 6 data cells + the black border, per side
-_CELLS_TOTAL = 10  # plus the white border
+FAMILIES: dict[str, tuple[int, int]] = {
+    "36h11": (cv2.aruco.DICT_APRILTAG_36h11, 6), "36h10": (cv2.aruco.DICT_APRILTAG_36h10, 6),
+    "25h9": (cv2.aruco.DICT_APRILTAG_25h9, 5), "16h5": (cv2.aruco.DICT_APRILTAG_16h5, 4),
+}
+"""AprilTag families: OpenCV's dictionary and the data cells per side."""
+
 _PX_PER_CELL = 8
 _SUPERSAMPLE = 4  # sub-pixels per pixel and axis when rendering a tag
 
@@ -63,8 +67,11 @@ class RenderSpec:
     """How frames are rendered and how the calibration chain errs.
 
     Attributes:
-        true_distortion: the lens' true radial distortion k1 (OpenCV model, normalised
-            coordinates); −0.1 is typical of a 6 mm lens on a 1/1.8" sensor.
+        true_distortion: the lens' true distortion, OpenCV's model in normalised
+            coordinates: k1 alone, or up to five coefficients (k1, k2, p1, p2, k3; missing
+            ones 0); k1 = −0.1 is typical of a 6 mm lens on a 1/1.8" sensor. The calibration
+            recovers it, with an error of ``CameraSpec.distortion_std`` on k1.
+        family: the AprilTag family drawn and detected (a key of :data:`FAMILIES`).
         noise_std: sensor noise (gray levels, 0–255).
         blur_sigma: Gaussian blur of the frame (px); 0: none. 0.7 px: the point spread of a
             small 6 mm lens at f/2–f/4 slightly out of focus over the 1.2–1.7 m the tags span,
@@ -90,7 +97,8 @@ class RenderSpec:
             previous estimate always decides, as a tracker does.
     """
 
-    true_distortion: float = -0.1
+    true_distortion: float | tuple[float, ...] = -0.1
+    family: str = "36h11"
     noise_std: float = 2.0
     platform_gray: int = 190
     blur_sigma: float = 0.7
@@ -101,6 +109,14 @@ class RenderSpec:
     ambiguity_ratio: float = math.inf
 
     def __post_init__(self) -> None:
+        k = self.true_distortion
+        coeffs = (k,) if isinstance(k, (int, float)) else tuple(k)
+        if not (1 <= len(coeffs) <= 5 and all(math.isfinite(float(c)) for c in coeffs)):
+            raise ModelError("RenderSpec.true_distortion: expected k1 or up to 5 finite "
+                             f"coefficients (k1, k2, p1, p2, k3), got {k!r}")
+        if self.family not in FAMILIES:
+            raise ModelError(f"RenderSpec.family: expected one of {sorted(FAMILIES)}, got "
+                             f"{self.family!r}")
         for name in ("noise_std", "blur_sigma", "reference_position_std",
                      "reference_rotation_std"):
             v = getattr(self, name)
@@ -116,11 +132,26 @@ class RenderSpec:
             raise ModelError(f"RenderSpec.ambiguity_ratio: expected ≥ 1, got "
                              f"{self.ambiguity_ratio!r}")
 
+    @property
+    def distortion_coefficients(self) -> Array:
+        """The true distortion as OpenCV's 5 coefficients (k1, k2, p1, p2, k3)."""
+        k = self.true_distortion
+        coeffs = [float(k)] if isinstance(k, (int, float)) else [float(c) for c in k]
+        return np.array(coeffs + [0.0] * (5 - len(coeffs)))
 
-def tag_bitmap(tag_id: int) -> NDArray[np.uint8]:
-    """The 36h11 bitmap of ``tag_id`` with its white border, 80 × 80 px (8 px a cell)."""
-    dictionary = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
-    inner = cv2.aruco.generateImageMarker(dictionary, tag_id, _CELLS_BLACK * _PX_PER_CELL)
+
+def _cells(family: str) -> tuple[int, int]:
+    """Cells per side of a tag of ``family``: the black square (data and black border) and
+    the whole tag (with its one-cell white border)."""
+    black = FAMILIES[family][1] + 2
+    return black, black + 2
+
+
+def tag_bitmap(tag_id: int, family: str = "36h11") -> NDArray[np.uint8]:
+    """The bitmap of tag ``tag_id`` of ``family`` with its white border (8 px a cell; 80 × 80
+    px for 36h11)."""
+    dictionary = cv2.aruco.getPredefinedDictionary(FAMILIES[family][0])
+    inner = cv2.aruco.generateImageMarker(dictionary, tag_id, _cells(family)[0] * _PX_PER_CELL)
     bordered = cv2.copyMakeBorder(inner, _PX_PER_CELL, _PX_PER_CELL, _PX_PER_CELL, _PX_PER_CELL,
                                   cv2.BORDER_CONSTANT, value=255)
     return np.asarray(bordered, dtype=np.uint8)  # already uint8: no copy
@@ -203,12 +234,13 @@ class RenderedCamera:
         # per-run draws
         g = rng.standard_normal(5)
         self.k_true = np.array([[spec.fx, 0.0, spec.cx], [0.0, spec.fy, spec.cy], [0.0, 0.0, 1.0]])
-        self.dist_true = np.array([r.true_distortion, 0.0, 0.0, 0.0, 0.0])
+        self.dist_true = r.distortion_coefficients
         f_err = 1.0 + g[0] * spec.focal_std
         self.k_est = np.array([[spec.fx * f_err, 0.0, spec.cx + g[1] * spec.principal_point_std],
                                [0.0, spec.fy * f_err, spec.cy + g[2] * spec.principal_point_std],
                                [0.0, 0.0, 1.0]])
-        self.dist_est = np.array([r.true_distortion + g[3] * spec.distortion_std, 0, 0, 0, 0.0])
+        self.dist_est = self.dist_true.copy()
+        self.dist_est[0] += g[3] * spec.distortion_std
         self._printed = {t.name: t.size * (1.0 + rng.standard_normal() * spec.size_std)
                          for t in tags}
         self._mount = {t.name: make_pose(so3_exp(rng.standard_normal(3) * spec.mount_rotation_std),
@@ -218,11 +250,12 @@ class RenderedCamera:
         self.reference_offline = self._ref_true @ make_pose(
             so3_exp(rng.standard_normal(3) * r.reference_rotation_std),
             rng.standard_normal(3) * r.reference_position_std)
-        self._bitmaps = {n: tag_bitmap(self._ids[n]) for n in self._specs}
-        self._opaque = np.full((_CELLS_TOTAL * _PX_PER_CELL,) * 2, 1.0, np.float32)
+        self._cells_black, self._cells_total = _cells(r.family)
+        self._bitmaps = {n: tag_bitmap(self._ids[n], r.family) for n in self._specs}
+        self._opaque = np.full((self._cells_total * _PX_PER_CELL,) * 2, 1.0, np.float32)
         # Pixel centres sit at integer coordinates (OpenCV's convention in both the bitmap and
         # the image), so the bitmap's outer edges are at −0.5 and side − 0.5.
-        side = _CELLS_TOTAL * _PX_PER_CELL - 0.5
+        side = self._cells_total * _PX_PER_CELL - 0.5
         self._bitmap_corners = np.array([[-0.5, -0.5], [side, -0.5], [side, side], [-0.5, side]],
                                         dtype=np.float32)
         self._cw = se3_inv(spec.pose)
@@ -241,7 +274,7 @@ class RenderedCamera:
         self._expected_normal_c = {n: self._cw[:3, :3] @ v for n, v in normals.items()}
         self._wc_est: Array | None = None
         self._previous: dict[str, Array] = {}
-        dictionary = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
+        dictionary = cv2.aruco.getPredefinedDictionary(FAMILIES[r.family][0])
         params = cv2.aruco.DetectorParameters()
         params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
         # A refinement window of up to one cell (3 px at most): the default 0.3 cell leaves a
@@ -314,7 +347,7 @@ class RenderedCamera:
                 cv2.fillConvexPoly(frame, box_depth[1], float(r.platform_gray), cv2.LINE_8, 4)
                 continue
             t_ct = in_camera[name]
-            side = self._printed[name] * _CELLS_TOTAL / _CELLS_BLACK
+            side = self._printed[name] * self._cells_total / self._cells_black
             corners = _square(side)
             rvec, _ = cv2.Rodrigues(t_ct[:3, :3])
             img_pts, _ = cv2.projectPoints(corners, rvec, t_ct[:3, 3], self.k_true,

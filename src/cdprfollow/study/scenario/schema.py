@@ -187,6 +187,26 @@ class CameraConfig:
         "model; `rendered`: 640×480 frames of the real 36h11 bitmaps, OpenCV's AprilTag "
         "detector, IPPE poses with drawn calibration errors, through the reference tag",
         "chosen")
+    resolution: list[int] = _f([640, 480], "px", "image width and height (the uEye at "
+                               "640×480, 2×2 binning)", "paper", minimum=1)
+    focal_length: list[float] = _f([], "px", "intrinsics: focal lengths [f_x, f_y] (one value: "
+                                   "both); empty: from `fov_deg`, or 566 px (a 6 mm lens on "
+                                   "10.6 µm binned pixels) when neither is given", "derived",
+                                   minimum=0.0, exclusive_minimum=True)
+    principal_point: list[float] = _f([], "px", "intrinsics: principal point [c_x, c_y] "
+                                      "inside the image; empty: the image centre "
+                                      "((W − 1)/2, (H − 1)/2)", "chosen")
+    fov_deg: float = _f(0.0, "deg", "horizontal field of view, instead of `focal_length` "
+                        "(f = W/2 / tan(fov/2), square pixels); 0: not given", "chosen",
+                        minimum=0.0, maximum=179.0)
+    distortion: list[float] = _f([-0.1], "1", "the lens' true distortion, OpenCV's (k1, k2, "
+                                 "p1, p2, k3), up to 5 values (missing ones 0): the rendered "
+                                 "frames are distorted by it and the calibration recovers it "
+                                 "but for `distortion_std`; the statistical model assumes it "
+                                 "corrected and applies only that residual", "chosen")
+    tag_family: Literal["36h11", "36h10", "25h9", "16h5"] = _f(
+        "36h11", "-", "AprilTag family of every tag (`rendered`: the bitmaps drawn and the "
+        "dictionary detected; the paper's 36h11)", "paper")
     pixel_noise: float = _f(2.0, "gray levels", "sensor noise of the rendered frames (0–255 "
                             "scale)", "chosen", minimum=0.0)
     position: list[float] = _f([-0.3, -0.6, 0.85], "m", "optical centre in F_w (in front of "
@@ -194,6 +214,8 @@ class CameraConfig:
                                "platform's body never hides the target tag behind it; tags "
                                "1.2–1.8 m away)", "chosen")
     look_at: list[float] = _f([0.5, 0.45, 0.2], "m", "point on the optical axis", "chosen")
+    up: list[float] = _f([0.0, 0.0, 1.0], "1", "world direction that appears upwards in the "
+                         "image (any length, not along the optical axis)", "chosen")
     period: float = _f(1.0 / 30.0, "s", "one frame every 1/30 s", "paper", minimum=0.0,
                        exclusive_minimum=True)
     latency: float = _f(0.0, "s", "delay from frame to controller", "chosen", minimum=0.0)
