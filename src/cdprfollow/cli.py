@@ -107,8 +107,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
           f"(floor {m['orientation_floor_deg']:.2f}°)")
     print(f"  vision error         {m['vision_position_error_mm']:.1f} mm (paper 50 mm), "
           f"accuracy ratio {m['accuracy_ratio']:.1f} (paper > 15)")
-    print(f"  reconvergence        {m['reconvergence_time_s']:.2f} s after the crease, "
-          f"max transient {m['max_transient_mm']:.1f} mm")
+    if m.get("has_crease", True):  # a surface whose planned path crosses a crease
+        print(f"  reconvergence        {m['reconvergence_time_s']:.2f} s after the crease, "
+              f"max transient {m['max_transient_mm']:.1f} mm")
     if math.isfinite(m["tension_min_n"]):
         print(f"  tensions             {m['tension_min_n']:.1f} … {m['tension_max_n']:.1f} N")
     else:

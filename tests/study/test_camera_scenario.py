@@ -64,7 +64,7 @@ def test_zero_resolution_is_refused() -> None:
 
 
 @pytest.mark.parametrize("overrides, field, tag", [
-    (("camera.focal_length=[2000.0]",), "tags.start.xy", "start"),  # a narrow lens
+    (("camera.focal_length=[4000.0]",), "tags.start.xy", "start"),  # a narrow lens
     (("camera.look_at=[0.5, -2.0, 0.2]",), "tags.start.xy", "start"),  # looking away
     (("camera.position=[0.5, 1.5, 0.85]", "camera.look_at=[0.5, 3.0, 0.2]"),
      "tags.start.xy", "behind"),

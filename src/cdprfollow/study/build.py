@@ -26,7 +26,7 @@ from cdprfollow.control.controller import ControllerConfig, SurfaceFollowingCont
 from cdprfollow.errors import CdprFollowError, ScenarioError
 from cdprfollow.sim.faults import FaultInjector, FaultSpec
 from cdprfollow.sim.perturb import perturbed_robot
-from cdprfollow.study.metrics import MetricSettings
+from cdprfollow.study.metrics import MetricSettings, crossed_creases
 from cdprfollow.control.monitoring import MonitorConfig
 from cdprfollow.sim.plants import ElasticPlant, KinematicPlant, Plant
 from cdprfollow.study.scenario import Scenario
@@ -511,5 +511,7 @@ def _build_experiment(s: Scenario) -> Experiment:
                   camera_latency=s.camera.latency)
     settings = MetricSettings(desired_distance=s.task.desired_distance,
                               settling_band=s.task.settling_band,
-                              path_start_time=s.trajectory.start_time)
+                              path_start_time=s.trajectory.start_time,
+                              creases=crossed_creases(s),
+                              sensor_positions=tuple(tuple(map(float, p)) for p in positions))
     return Experiment(s, world, controller, rates, settings)

@@ -23,7 +23,7 @@ def _events(ax: Any, metrics: dict[str, Any], path_start: float) -> None:
     ax.text(path_start, 1.0, " path starts", transform=ax.get_xaxis_transform(), fontsize=7,
             va="top", color="0.4")
     tc = metrics.get("crease_time_s", float("nan"))
-    if np.isfinite(tc):
+    if metrics.get("has_crease", True) and np.isfinite(tc):  # only a surface with a crease
         ax.axvline(tc, color="tab:red", ls=":", lw=1)
         ax.text(tc, 0.92, " crease", transform=ax.get_xaxis_transform(), fontsize=7, va="top",
                 color="tab:red")

@@ -16,10 +16,16 @@ Definitions (every "final" value is the mean over the last ``final_window`` seco
   position in its estimated F_t against the true one in the true F_t; ``vision_offset_mm``
   gives the per-axis (x, y, z) offsets (the paper's 35, 50, 36 mm).
 * ``accuracy_ratio`` — vision_position_error_mm / |final_distance_error_mm| (paper: > 15).
-* ``max_transient_mm`` — largest measured |e1_i| after the first settling (at the crease).
-* ``reconvergence_time_s`` — from the moment the true distance error first leaves
-  ``distance_floor_mm + 1 mm`` after settling (the crease) until it is back within it for
-  good.
+* ``has_crease`` — the planned path crosses a crease of the surface (``MetricSettings.creases``,
+  from the scenario's surface: :func:`crossed_creases`); the two crease metrics below are
+  computed only then (NaN otherwise, and their report rows and checks do not apply).
+* ``crease_time_s`` — the first moment, once the platform's sensors have come within
+  ``crease_reach`` of the crease line (true pose), that the true distance error leaves
+  ``distance_floor_mm + 1 mm``: the crease's disturbance, not any excursion.
+* ``max_transient_mm`` — largest measured |e1_i| from the first settling on, at the crease.
+* ``reconvergence_time_s`` — from ``crease_time_s`` until the true distance error is back
+  within ``distance_floor_mm + 1 mm`` for good (0 if it never leaves).
+* ``desired_distance_mm`` — s*, for the report.
 * ``steady_rms_mm`` — RMS of the measured e1 over the last ``steady_window`` seconds.
 * ``tension_min_n``, ``tension_max_n`` — extreme true cable tensions over the run.
 * ``completed`` — the path ran to its end and nothing diverged.
@@ -38,7 +44,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -47,6 +53,9 @@ from cdprfollow.model import spatial
 from cdprfollow.study.log import PHASES, RunLog, _tilt
 from cdprfollow.sim.sensors.distance import DistanceSensorArray
 from cdprfollow.sim.surfaces import Surface
+
+if TYPE_CHECKING:
+    from cdprfollow.study.scenario import Scenario
 
 PAPER = {
     "settling_time_s": 3.4,
@@ -71,6 +80,25 @@ class MetricSettings:
     final_window: float = 1.0
     steady_window: float = 5.0
     reconvergence_band: float = 1e-3
+    creases: tuple[float, ...] = ()
+    """y_w (m) of each crease line (along x_w) that the planned path crosses."""
+    sensor_positions: tuple[tuple[float, ...], ...] = ()
+    """Distance sensors in F_p (m), to tell when they reach a crease; none: the platform
+    origin."""
+    crease_reach: float = 0.03
+    """A crease's disturbance is looked for once a sensor is this close to it (m): the beams'
+    footprint (a 4° cone at 0.2 m is 14 mm wide) and the readings' period."""
+
+
+def crossed_creases(s: Scenario) -> tuple[float, ...]:
+    """The creases of the scenario's surface that the planned path, from the start tag to the
+    target tag, crosses: y_w (m) of each crease line along x_w. The ``fuselage`` has one, at
+    ``surface.crease_y``; the other surfaces none."""
+    if s.surface.kind != "fuselage":
+        return ()
+    y = float(getattr(s.surface, "crease_y"))
+    y0, y1 = float(s.tags.start.xy[1]), float(s.tags.target.xy[1])
+    return (y,) if min(y0, y1) < y < max(y0, y1) else ()
 
 
 def sensing_floor(sensors: DistanceSensorArray, surface: Surface, pose: np.ndarray,
@@ -169,6 +197,32 @@ CHECKED = ("settling_time_s", "final_distance_error_mm", "distance_floor_mm",
 """Metrics the outcome checks need: a NaN among them always gets a reason."""
 
 
+CREASE_METRICS = ("max_transient_mm", "reconvergence_time_s", "crease_time_s")
+"""Metrics that exist only when the planned path crosses a crease."""
+
+
+def _near_crease(log: RunLog, settings: MetricSettings) -> np.ndarray:
+    """Ticks from the first one at which a sensor (true pose; vertical projection) is within
+    ``crease_reach`` of a crease line, on (all False without a crease)."""
+    t = log["t"]
+    if not settings.creases:
+        return np.zeros(t.shape, dtype=bool)
+    q = np.column_stack([log[f"true_q{k}"] for k in "wxyz"])
+    y0 = log["true_y"]
+    sensors = np.asarray(settings.sensor_positions or ((0.0, 0.0, 0.0),), dtype=float)
+    # y_w of each sensor: y0 + (R s)_y, with R from the quaternion's second row
+    w, x, y, z = q.T
+    row = np.column_stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)])
+    ys = y0[:, None] + row @ sensors.T
+    near = np.zeros(t.shape, dtype=bool)
+    for c in settings.creases:
+        near |= np.any(np.abs(ys - c) <= settings.crease_reach, axis=1)
+    first = int(np.argmax(near)) if near.any() else len(t)
+    out = np.zeros(t.shape, dtype=bool)
+    out[first:] = True
+    return out
+
+
 def _nanmax(a: np.ndarray) -> float:
     return float(np.nanmax(a)) if a.size else float("nan")
 
@@ -234,10 +288,19 @@ def _compute_metrics(log: RunLog, sensors: DistanceSensorArray, surface: Surface
 
     # the crease: transient and reconvergence
     after = (t > t_settled) if np.isfinite(t_settled) else np.zeros_like(t, dtype=bool)
-    out["max_transient_mm"] = float(np.nanmax(e1max[after]) * 1e3) if after.any() else float("nan")
+    has_crease = bool(settings.creases)
+    out["has_crease"] = has_crease
+    out["desired_distance_mm"] = settings.desired_distance * 1e3
+    out["max_transient_mm"] = (float(np.nanmax(e1max[after]) * 1e3) if after.any()
+                               and has_crease else float("nan"))
     band = floor_d + settings.reconvergence_band
-    off = after & ~(np.abs(dist_err) <= band)  # NaN (no true distance) counts as off
-    if not np.isfinite(band):
+    reached = after & _near_crease(log, settings)
+    off = reached & ~(np.abs(dist_err) <= band)  # NaN (no true distance) counts as off
+    if not has_crease:
+        out["crease_time_s"] = float("nan")
+        out["reconvergence_time_s"] = float("nan")
+        out["reconverged"] = True  # nothing to reconverge from
+    elif not np.isfinite(band):
         out["crease_time_s"] = float("nan")
         out["reconvergence_time_s"] = float("nan")
         out["reconverged"] = False
@@ -281,6 +344,8 @@ def _compute_metrics(log: RunLog, sensors: DistanceSensorArray, surface: Surface
         "accuracy_ratio": "its vision or distance error is unavailable",
     }
     for name in CHECKED:
+        if name in CREASE_METRICS and not has_crease:
+            continue  # not applicable: the path crosses no crease
         if not np.isfinite(out[name]) and name not in why:
             why[name] = generic.get(name, "not finite")
     out["unavailable"] = why

@@ -27,6 +27,8 @@ class Check:
     rule: str
     passed: bool
     reason: str = ""
+    applicable: bool = True
+    """False: the check does not apply to this scenario (shown "n/a", counted as passed)."""
 
 
 def outcome_checks(m: dict[str, Any], designed_settling: float) -> list[Check]:
@@ -41,7 +43,10 @@ def outcome_checks(m: dict[str, Any], designed_settling: float) -> list[Check]:
               ok(st) and 2.5 <= st <= 4.5),
         Check("reconvergence after the crease", "≤ 4 s",
               ok(m["reconvergence_time_s"]) and m["reconvergence_time_s"] <= 4.0
-              and m["reconverged"]),
+              and m["reconverged"])
+        if m.get("has_crease", True) else
+        Check("reconvergence after the crease", "≤ 4 s (the planned path crosses no crease)",
+              True, applicable=False),
         Check("final distance error", "|e_dist| ≤ 3 mm",
               ok(fde) and abs(fde) <= 3.0),
         Check("distance error vs sensing floor", "||e_dist| − floor| ≤ 1 mm",
@@ -85,7 +90,9 @@ def check_reasons(checks: list[Check]) -> dict[str, str]:
 
 
 def _result(c: Check) -> str:
-    """A check's result cell: ``pass``, or ``FAIL`` with its reason."""
+    """A check's result cell: ``pass``, ``n/a``, or ``FAIL`` with its reason."""
+    if not c.applicable:
+        return "n/a"
     if c.passed:
         return "pass"
     return f"FAIL: {c.reason}" if c.reason else "FAIL"
@@ -121,7 +128,9 @@ def _fmt(x: Any, nd: int = 2) -> str:
 def comparison_rows(m: dict[str, Any]) -> list[tuple[str, str, str, str]]:
     """(quantity, this run, paper, note) rows of the side-by-side table."""
     p = PAPER
-    return [
+    s_star = m.get("desired_distance_mm", 200.0)
+    crease = m.get("has_crease", True)
+    rows = [
         ("settling time on the plane (s)", _fmt(m["settling_time_s"]), _fmt(p["settling_time_s"]),
          f"band {m['settling_band_mm']:.1f} mm ({m['settling_band']:.0%} of the initial error)"),
         ("final distance error e_dist (mm)", _fmt(m["final_distance_error_mm"]),
@@ -136,19 +145,25 @@ def comparison_rows(m: dict[str, Any]) -> list[tuple[str, str, str, str]]:
          "paper: norm 71 mm but e_p = 50 mm"),
         ("accuracy ratio e_p / e_dist", _fmt(m["accuracy_ratio"], 1), "> 15", ""),
         ("camera z of the platform at the end (mm)", _fmt(m["camera_final_z_mm"], 0),
-         _fmt(p["camera_final_z_mm"], 0), "true s* = 200 mm"),
+         _fmt(p["camera_final_z_mm"], 0), f"true s* = {s_star:g} mm"),
         ("camera x, y at the end (mm)",
          _fmt(m["camera_final_position_mm"][:2], 1), "±10", ""),
         ("true tangential position error (mm)", _fmt(m["final_position_error_mm"], 1), "—",
          "not measured in the paper"),
-        ("max transient at the crease (mm)", _fmt(m["max_transient_mm"]), "—", "Fig. 6"),
-        ("reconvergence after the crease (s)", _fmt(m["reconvergence_time_s"]), "—", ""),
+    ]
+    if crease:
+        rows += [
+            ("max transient at the crease (mm)", _fmt(m["max_transient_mm"]), "—", "Fig. 6"),
+            ("reconvergence after the crease (s)", _fmt(m["reconvergence_time_s"]), "—", ""),
+        ]
+    rows += [
         ("e1 back under 1 mm for good at (s)", _fmt(m["e1_converged_time_s"], 1),
          f"{p['e1_converged_time_s']:g}", "paper: t ≥ 17 s"),
         ("steady RMS of e1 (mm)", _fmt(m["steady_rms_mm"], 3), "—", "last 5 s"),
         ("tensions min / max (N)", f"{_fmt(m['tension_min_n'], 1)} / {_fmt(m['tension_max_n'], 1)}",
          "0–80 (limits)", ""),
     ]
+    return rows
 
 
 FIGURES = [
@@ -183,7 +198,8 @@ def write_report(out_dir: Path, scenario_name: str, metrics: dict[str, Any],
            for a, b, c, d in rows]
     md += ["", "## Outcome checks", "", "| check | rule | result |", "|---|---|---|"]
     md += [f"| {c.name} | {_md_cell(c.rule)} | "
-           f"{'pass' if c.passed else _md_cell('**' + _result(c) + '**')} |" for c in checks]
+           f"{_result(c) if c.passed else _md_cell('**' + _result(c) + '**')} |"
+           for c in checks]
     unavailable = metrics.get("unavailable") or {}
     if unavailable:
         md += ["", "Not computed (its checks fail): "
@@ -209,7 +225,8 @@ def write_report(out_dir: Path, scenario_name: str, metrics: dict[str, Any],
     ]
     check_rows = "".join(
         f"<tr><td>{html.escape(c.name)}</td><td>{html.escape(c.rule)}</td>"
-        f"<td class={'pass' if c.passed else 'fail'}>{html.escape(_result(c))}</td></tr>"
+        f"<td class={('pass' if c.applicable else 'na') if c.passed else 'fail'}>"
+        f"{html.escape(_result(c))}</td></tr>"
         for c in checks)
     body = [
         f"<p class=lead>{html.escape(md[2])}</p>",
@@ -264,7 +281,7 @@ th, td { border-bottom: 1px solid var(--line); padding: 0.35rem 0.6rem; text-ali
          vertical-align: top; }
 th { background: var(--band); font-weight: 600; }
 tbody tr:nth-child(even) td { background: #fafbfc; }
-td.pass { color: var(--ok); font-weight: 650; } td.fail { color: var(--bad); font-weight: 700; }
+td.pass { color: var(--ok); font-weight: 650; } td.na { color: var(--muted); } td.fail { color: var(--bad); font-weight: 700; }
 ul { padding-left: 1.3rem; } li { margin: 0.25rem 0; }
 .figures { display: grid; grid-template-columns: repeat(auto-fit, minmax(32rem, 1fr));
            gap: 1rem; }
