@@ -70,7 +70,7 @@ def test_model_errors_name_the_scenario_field(override: str, field: str) -> None
 
 def _value(default: object, factor: float, index: int) -> str:
     if isinstance(default, list):
-        v = [float(x) for x in default]
+        v = [float(x) for x in default] or [0.1]  # an empty default: one value
         v[index % len(v)] = (v[index % len(v)] or 0.1) * factor
         return str(v)
     if isinstance(default, bool):
