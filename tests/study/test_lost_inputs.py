@@ -22,7 +22,8 @@ from cdprfollow.study.build import mp_tag_mounting, nominal_robot
 SHORT = ["simulation.duration=1.6", "trajectory.start_time=0.5", "safety.max_wait=1"]
 
 CASES = {
-    "start tag off-camera": (["camera.look_at=[5.0,5.0,0.0]"], {"camera start"}),
+    # the target's centre is in the image, its corners are not (a tag whose centre the geometry
+    # puts out of the image is refused before the run: test_a_tag_out_of_view_is_refused)
     "target tag off-camera": (["camera.look_at=[0.6,-0.2,0.0]"], {"camera target"}),
     "camera errors ×30": (["camera.error_scale=30"], {"camera mp"}),
     "sensor latency": (["sensors.latency=1e6"], {"sensor 1", "sensor 2", "sensor 3"}),
@@ -61,6 +62,13 @@ def test_an_input_never_seen_is_an_event_and_a_failed_check(tmp_path: Path, case
     assert all(float(e["time_s"]) == pytest.approx(1.0) for e in never)
     assert m["path_refused"] and "in 1 s" in m["path_refused"]
     assert m["check_reasons"]["completed"].startswith("the path never started: ")
+
+
+def test_a_tag_out_of_view_is_refused_before_the_run(tmp_path: Path) -> None:
+    """A start tag the camera's geometry puts out of the image: exit 2 naming it, no run."""
+    out = tmp_path / "run"
+    assert _run(out, ["camera.look_at=[5.0,5.0,0.0]"]) == 2
+    assert not (out / "metrics.json").exists()
 
 
 def test_the_report_gives_the_reason(tmp_path: Path) -> None:
