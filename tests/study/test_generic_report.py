@@ -73,3 +73,33 @@ def test_default_rows_keep_the_crease_and_take_s_star_from_the_scenario() -> Non
     assert checks["reconvergence after the crease"].applicable
     no_crease = {r[0] for r in comparison_rows({**m, "has_crease": False})}
     assert not any("crease" in r for r in no_crease)
+
+
+class _Excursion:
+    """A run log whose true distance error has an extra excursion of 5 mm over [t0, t1]."""
+
+    def __init__(self, log, t0: float, t1: float) -> None:
+        self._log, self._t0, self._t1 = log, t0, t1
+
+    def __getitem__(self, name: str):
+        v = self._log[name]
+        if name == "dist_err":
+            t = self._log["t"]
+            v = v.copy()
+            v[(t >= self._t0) & (t <= self._t1)] += 5e-3
+        return v
+
+    def __getattr__(self, name: str):
+        return getattr(self._log, name)
+
+
+def test_an_excursion_before_the_crease_is_not_the_crease() -> None:
+    from cdprfollow.study.metrics import compute_metrics
+
+    result = run_experiment(load_scenario("acrobot"), None)
+    exp, log, m = result.experiment, result.log, result.metrics
+    assert m["crease_time_s"] == pytest.approx(11.8)  # the leading sensor meets the panel
+    early = compute_metrics(_Excursion(log, 9.0, 9.5), exp.world.sensors, exp.world.beam_surface,
+                            exp.metric_settings)
+    assert early["crease_time_s"] == pytest.approx(m["crease_time_s"])
+    assert early["reconvergence_time_s"] == pytest.approx(m["reconvergence_time_s"])
