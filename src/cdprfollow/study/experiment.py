@@ -481,8 +481,10 @@ def draw_figures(exp: Experiment, log: RunLog, metrics: dict[str, Any], out_dir:
     figures.fig7a_vision_position(log, metrics, ts, out_dir / "fig7a_vision_position.png")
     figures.fig7b_vision_rotation(log, metrics, ts, out_dir / "fig7b_vision_rotation.png")
     figures.fig8_ground_truth(log, metrics, ts, out_dir / "fig8_ground_truth.png")
+    box = exp.world.plant.robot.platform_size  # (x, y, z) m; the side view draws y and z
     figures.side_view(log, exp.world.surface, exp.world.sensors.positions,
-                      exp.world.tag_poses, out_dir / "side_view.png")
+                      exp.world.tag_poses, out_dir / "side_view.png",
+                      platform_size=(box[1], box[2]) if box is not None else (0.18, 0.15))
     figures.truth(log, metrics, ts, out_dir / "truth.png")
     figures.tensions(log, (s.robot.tension_min, s.robot.tension_margin, s.robot.tension_max),
                      metrics, ts, out_dir / "tensions.png")
