@@ -230,3 +230,43 @@ def test_mesh_surface_interface() -> None:
     assert not np.isfinite(mesh.ray_cast([[5.0, 5.0, 1.0]], [[0.0, 0.0, -1.0]])[0])
     (geom,) = mesh.mujoco_geoms((0.0, 1.2, 0.0, 1.2))
     assert geom.type == "hfield" and geom.elevation is not None
+
+
+def test_a_composite_from_toml_is_the_fuselage_scene() -> None:
+    """``kind = "composite"`` of a plane and a cylinder placed as the fuselage kind places its
+    panel gives the same surface: heights and ray casts agree to round-off."""
+    from cdprfollow.study.build import build_surface
+    from cdprfollow.study.scenario import load_scenario as load
+
+    composite = build_surface(load(str(EXAMPLES / "floor_and_panel.toml")))
+    fuselage = build_surface(load("acrobot"))
+    x, y = np.meshgrid(np.linspace(0.1, 1.1, 21), np.linspace(0.0, 1.2, 31))
+    np.testing.assert_allclose(composite.height(x.ravel(), y.ravel()),
+                               fuselage.height(x.ravel(), y.ravel()), atol=1e-12)
+    origins = np.column_stack([x.ravel(), y.ravel(), np.full(x.size, 0.5)])
+    directions = np.tile([0.05, 0.1, -1.0], (x.size, 1))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    np.testing.assert_allclose(composite.ray_cast(origins, directions),
+                               fuselage.ray_cast(origins, directions), atol=1e-12)
+
+
+@pytest.mark.parametrize("override,match", [
+    ('surface.members=[{kind="plane"}]', "at least 2 members"),
+    ('surface.members=[{kind="plane"}, {kind="composite"}]', r"members\[1\].kind"),
+    ('surface.members=[{kind="plane", normal=[0,0,0]}, {kind="plane"}]',
+     r"members\[0\].normal"),
+])
+def test_bad_composites_are_one_line_errors(override, match) -> None:
+    from cdprfollow.errors import ScenarioError
+    from cdprfollow.study.scenario import load_scenario as load
+
+    with pytest.raises(ScenarioError, match=match):
+        load("acrobot", ['surface.kind="composite"', override])
+
+
+def test_members_need_a_composite() -> None:
+    from cdprfollow.errors import ScenarioError
+    from cdprfollow.study.scenario import load_scenario as load
+
+    with pytest.raises(ScenarioError, match="only for surface.kind = composite"):
+        load("acrobot", ['surface.members=[{kind="plane"}, {kind="plane"}]'])

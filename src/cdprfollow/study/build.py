@@ -33,7 +33,7 @@ from cdprfollow.study.scenario import Scenario
 from cdprfollow.sim.sensors.camera import CameraSpec, StatisticalCamera, TagSpec, look_at
 from cdprfollow.sim.sensors.distance import DistanceSensorArray, DistanceSensorSpec
 from cdprfollow.sim.world import Camera, Rates, World
-from cdprfollow.sim.surfaces import (CylinderPatch, Plane, Surface, fuselage_scene,
+from cdprfollow.sim.surfaces import (Composite, CylinderPatch, Plane, Surface, fuselage_scene,
                                      load_height_map, load_mesh)
 
 LEVEL = np.diag([1.0, -1.0, -1.0])
@@ -82,6 +82,14 @@ def build_surface(s: Scenario) -> Surface:
             a non-monotone axis, or a value the surface refuses, naming the field.
     """
     sf = s.surface
+    if sf.kind == "composite":
+        return Composite(tuple(_one_surface(m, f"surface.members[{i}]")
+                               for i, m in enumerate(sf.members)))
+    return _one_surface(sf, "surface")
+
+
+def _one_surface(sf: Any, where: str) -> Surface:
+    """One surface of ``[surface]`` or of a composite's member (``where`` names it)."""
     if sf.kind == "fuselage":
         return fuselage_scene(crease_y=sf.crease_y, radius=sf.radius,
                               crease_slope_deg=sf.crease_slope_deg)
@@ -95,7 +103,7 @@ def build_surface(s: Scenario) -> Surface:
             return load_height_map(sf.file, scale=sf.scale, offset=sf.offset)
         return load_mesh(sf.file, scale=sf.scale, offset=sf.offset)
     except CdprFollowError as exc:
-        lead = "surface.file" if sf.kind in ("height_map", "mesh") else "surface"
+        lead = f"{where}.file" if sf.kind in ("height_map", "mesh") else where
         raise ScenarioError(f"{lead}: {_short(' '.join(str(exc).split()))}") from None
 
 

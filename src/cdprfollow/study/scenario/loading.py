@@ -109,11 +109,19 @@ def load_scenario(name_or_path: str | Path = "acrobot", overrides: typing.Sequen
 
 
 def _resolve_surface_file(data: dict[str, Any], folder: Path) -> dict[str, Any]:
-    """``surface.file`` made absolute against the scenario file's folder (if relative)."""
+    """``surface.file`` (and each ``surface.members[i].file``) made absolute against the
+    scenario file's folder (if relative)."""
     surface = data.get("surface")
-    if isinstance(surface, dict) and isinstance(surface.get("file"), str) and surface["file"]:
-        path = Path(surface["file"]).expanduser()
-        if not path.is_absolute():
-            data = copy.deepcopy(data)
-            data["surface"]["file"] = str((folder / path).resolve())
+    if not isinstance(surface, dict):
+        return data
+    data = copy.deepcopy(data)
+    tables = [data["surface"]]
+    members = data["surface"].get("members")
+    if isinstance(members, list):
+        tables += [m for m in members if isinstance(m, dict)]
+    for table in tables:
+        if isinstance(table.get("file"), str) and table["file"]:
+            path = Path(table["file"]).expanduser()
+            if not path.is_absolute():
+                table["file"] = str((folder / path).resolve())
     return data

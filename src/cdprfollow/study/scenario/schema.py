@@ -138,16 +138,18 @@ class PlantConfig:
 
 
 @dataclass
-class SurfaceConfig:
-    """The unknown surface (the controller never sees it)."""
+class SurfaceMember:
+    """One member of a ``composite`` surface (``[[surface.members]]``): the fields of
+    ``[surface]`` but ``members``."""
 
-    kind: Literal["fuselage", "plane", "cylinder", "height_map", "mesh"] = _f(
+    kind: Literal["fuselage", "plane", "cylinder", "height_map", "mesh", "composite"] = _f(
         "fuselage", "-", "`fuselage`: floor z = 0 meeting a convex cylindrical panel (axis "
         "along x_w) in a crease (crease_y, radius, crease_slope_deg); `plane`: the plane "
         "through `point` with `normal`; `cylinder`: the upper (convex) or lower (concave) half "
         "of the cylinder of `axis_point`, `axis_direction`, `radius`; `height_map`: a grid "
         "read from `file` (CSV, NPZ or NPY, docs/scenario.md); `mesh`: a triangle mesh read "
-        "from `file` (STL, OBJ or PLY; needs the `mesh` extra)", "chosen")
+        "from `file` (STL, OBJ or PLY; needs the `mesh` extra); `composite` (`[surface]` "
+        "only): the upper envelope of `members`, with creases where they meet", "chosen")
     crease_y: float = _f(0.55, "m", "`fuselage`: y_w of the floor–panel crease", "chosen")
     radius: float = _f(0.9, "m", "`fuselage`: panel radius (\"a small curvature\"); "
                        "`cylinder`: its radius", "chosen", minimum=0.0, exclusive_minimum=True)
@@ -170,6 +172,15 @@ class SurfaceConfig:
                       "(0.001 for millimetres)", "chosen", minimum=0.0, exclusive_minimum=True)
     offset: list[float] = _f([0.0, 0.0, 0.0], "m", "`height_map`, `mesh`: translation added to "
                              "the file's points after `scale`, F_w", "chosen")
+
+
+@dataclass
+class SurfaceConfig(SurfaceMember):
+    """The unknown surface (the controller never sees it)."""
+
+    members: list[SurfaceMember] = _f([], "-", "`composite`: the member surfaces, "
+                                      "`[[surface.members]]` tables with the fields above",
+                                      "chosen")
 
 
 @dataclass

@@ -176,32 +176,50 @@ def _validate_semantics(s: Scenario) -> None:
 
 
 def _validate_surface(s: Scenario) -> None:
-    """The surface's own checks (the files are read when the run is built)."""
+    """The surface's own checks, and each composite member's (the files are read when the
+    run is built)."""
+    sf = s.surface
+    if sf.kind == "composite":
+        if len(sf.members) < 2:
+            raise ScenarioError(f"surface.members: a composite needs at least 2 members, got "
+                                f"{len(sf.members)}")
+        for i, member in enumerate(sf.members):
+            if member.kind == "composite":
+                raise ScenarioError(f"surface.members[{i}].kind: a member cannot itself be a "
+                                    f"composite (list its members in surface.members)")
+            _validate_one_surface(member, f"surface.members[{i}]")
+    elif sf.members:
+        raise ScenarioError(f"surface.members: only for surface.kind = composite, got "
+                            f"kind {sf.kind}")
+    else:
+        _validate_one_surface(sf, "surface")
+
+
+def _validate_one_surface(sf: Any, where: str) -> None:
     import numpy as np
 
-    sf = s.surface
     for name in ("point", "normal", "axis_point", "axis_direction", "offset"):
         if len(getattr(sf, name)) != 3:
-            raise ScenarioError(f"surface.{name}: expected 3 numbers, got "
+            raise ScenarioError(f"{where}.{name}: expected 3 numbers, got "
                                 f"{len(getattr(sf, name))}")
     if sf.kind == "plane":
         n = np.asarray(sf.normal, dtype=float)
         norm = float(np.linalg.norm(n))
         if norm == 0.0:
-            raise ScenarioError("surface.normal: must not be the zero vector")
+            raise ScenarioError(f"{where}.normal: must not be the zero vector")
         if abs(n[2]) < 1e-6 * norm:
-            raise ScenarioError(f"surface.normal: must not be horizontal (a vertical plane is "
+            raise ScenarioError(f"{where}.normal: must not be horizontal (a vertical plane is "
                                 f"not a surface below the robot), got {_describe(sf.normal)}")
     if sf.kind == "cylinder":
         a = np.asarray(sf.axis_direction, dtype=float)
         norm = float(np.linalg.norm(a))
         if norm == 0.0:
-            raise ScenarioError("surface.axis_direction: must not be the zero vector")
+            raise ScenarioError(f"{where}.axis_direction: must not be the zero vector")
         if abs(a[2]) > 1e-9 * norm:
-            raise ScenarioError(f"surface.axis_direction: must be horizontal (z = 0), got "
+            raise ScenarioError(f"{where}.axis_direction: must be horizontal (z = 0), got "
                                 f"{_describe(sf.axis_direction)}")
     if sf.kind in ("height_map", "mesh") and not sf.file:
-        raise ScenarioError(f"surface.file: surface.kind = {sf.kind} needs a file to read")
+        raise ScenarioError(f"{where}.file: {where}.kind = {sf.kind} needs a file to read")
 
 
 def _validate_robot(s: Scenario) -> None:
