@@ -35,6 +35,23 @@ of 4.09 N (2.5–4.1 N over x, y in 0.4–0.8 m). Every cable pulls upwards, so 
 bounded by the weight, ``s ≤ m g / Σ_i (−u_i · z_w)``: a larger margin needs a heavier
 platform (the margin scales with the mass while t_max is not reached), not another crossing
 pattern.
+
+``cogiro`` is CoGiRo (LIRMM and Tecnalia), a large 8-cable suspended CDPR: a 15 × 11 m frame
+5.4 m high, a 1 m platform of 91 kg, 100–5000 N. Provenance of its numbers (docs/robots.md):
+
+============================  ==============================================================
+exit points                   CASPR model library (published): darwinlau/CASPR,
+                              data/model_config/models/SCDM/spatial_manipulators/CoGiRo/
+                              CoGiRo_cables.xml (link 0 attachments, world frame z up)
+platform points               same file (link 1 attachments, in CASPR's platform frame:
+                              origin at the bottom-face centre, z up), mapped into F_p by
+                              ``diag(1, −1, −1)``
+tension limits 100–5000 N     same file (force_min, force_max)
+mass 91.058 kg, centre of     CoGiRo_bodies.xml (published): (−0.034, −0.013, 0.264) m in
+mass                          CASPR's platform frame, (−0.034, 0.013, −0.264) m in F_p
+platform box 1.02 × 0.99 × 1  **chosen** (not published): the anchors' bounding box
+EA 1 MN                       **chosen** (not published): a 4 mm steel rope is ≈ 2 MN
+============================  ==============================================================
 """
 
 from __future__ import annotations
@@ -136,6 +153,77 @@ def acrobot(mass: float = 2.5, stiffness: float = 20000.0) -> Cdpr:
         tension_min=0.0,
         tension_max=80.0,
         platform_size=ACROBOT_PLATFORM_SIZE,
+    )
+
+
+COGIRO_EXIT_POINTS = np.array(
+    [
+        [-7.1775, -5.4361, 5.3911],
+        [-7.4594, -5.1504, 5.3999],
+        [-7.3911, 5.1940, 5.3976],
+        [-7.1026, 5.4753, 5.4094],
+        [7.2398, 5.3759, 5.4093],
+        [7.5208, 5.0851, 5.4200],
+        [7.4461, -5.2539, 5.3874],
+        [7.1608, -5.5342, 5.3973],
+    ]
+)
+"""Cable exit points of CoGiRo in F_w (m), as published in CASPR's CoGiRo_cables.xml."""
+
+COGIRO_CASPR_PLATFORM_POINTS = np.array(
+    [
+        [0.5032, -0.4928, 0.0],
+        [-0.5097, 0.3508, 0.9976],
+        [-0.5032, -0.2700, 0.0],
+        [0.4960, 0.3561, 0.9996],
+        [-0.5032, 0.4928, 0.0],
+        [0.4998, -0.3404, 0.9991],
+        [0.5021, 0.2750, -0.0007],
+        [-0.5045, -0.3463, 0.9976],
+    ]
+)
+"""Platform points of CoGiRo (m) as published in CASPR's CoGiRo_cables.xml: origin at the
+bottom-face centre, z up, x and y as the world's when level."""
+
+CASPR_BOTTOM_Z_UP_AXES = np.diag([1.0, -1.0, -1.0])
+"""Axes (rows, in F_p) of CASPR's bottom-origin z-up platform frame: see
+:func:`to_platform_frame`."""
+
+COGIRO_PLATFORM_SIZE = (1.02, 0.99, 1.0)
+"""Platform box of CoGiRo (m), **chosen**: the bounding box of its anchors."""
+
+COGIRO_MASS = 91.058
+"""Platform mass of CoGiRo (kg), as published in CASPR's CoGiRo_bodies.xml."""
+
+COGIRO_CENTER_OF_MASS = np.array([-0.034, 0.013, -0.264])
+"""Centre of mass of CoGiRo in F_p (m): CASPR's (−0.034, −0.013, 0.264) m mapped by
+``diag(1, −1, −1)``."""
+
+
+def cogiro(mass: float = COGIRO_MASS, stiffness: float = 1.0e6) -> Cdpr:
+    """CoGiRo, the large 8-cable suspended CDPR of LIRMM and Tecnalia (CASPR model library).
+
+    Exit points, platform points, tension limits (100–5000 N), mass and centre of mass as
+    published in CASPR's CoGiRo model; the platform box (the anchors' bounding box) and the
+    cable stiffness are **not published** and are chosen.
+
+    Args:
+        mass: platform mass (kg); default the published 91.058 kg.
+        stiffness: axial stiffness EA of every cable (N); chosen default 1 MN.
+
+    Returns:
+        The robot model, with ``platform_size`` 1.02 × 0.99 × 1.0 m.
+    """
+    return Cdpr(
+        exit_points=COGIRO_EXIT_POINTS,
+        anchors=to_platform_frame(COGIRO_CASPR_PLATFORM_POINTS, np.zeros(3),
+                                  CASPR_BOTTOM_Z_UP_AXES),
+        mass=mass,
+        center_of_mass=COGIRO_CENTER_OF_MASS.copy(),
+        stiffness=np.full(len(COGIRO_EXIT_POINTS), stiffness),
+        tension_min=100.0,
+        tension_max=5000.0,
+        platform_size=COGIRO_PLATFORM_SIZE,
     )
 
 
@@ -318,4 +406,10 @@ register(RobotPreset(
     name="acrobot", build=acrobot,
     source="ACROBOT (IRT Jules Verne; paper §III-A): CASPR exit points and crossing pattern, "
            "the paper's 0.18 × 0.18 × 0.15 m platform, 0–80 N (docs/design.md §3)",
+))
+register(RobotPreset(
+    name="cogiro", build=cogiro,
+    source="CoGiRo (LIRMM and Tecnalia): exit points, platform points, 100–5000 N, mass "
+           "91.058 kg from CASPR's model library (darwinlau/CASPR, SCDM/spatial_manipulators/"
+           "CoGiRo); box and EA chosen (docs/robots.md)",
 ))
