@@ -23,7 +23,7 @@ REFUSED = [
     ("initial.position=[1.5,0.37,0.3]", "initial.position: (1.5, 0.37, 0.3) m is outside the "
                                         "robot's frame"),
     ("initial.position=[0.6,0.37,1.3]", "initial.position: (0.6, 0.37, 1.3) m is outside the "
-                                        "robot's frame (above the lowest exit point"),
+                                        "robot's frame (above the highest exit point"),
     ("initial.position=[0.6,0.37,-0.5]", "initial.position: (0.6, 0.37, -0.5) m is below the "
                                          "surface"),
 ]

@@ -383,14 +383,14 @@ def check_workspace(s: Scenario, robot: Cdpr, surface: Surface,
                 f"{feas.margin:.3g} N): outside the robot's workspace")
     p = np.asarray(s.initial.position, dtype=float)
     shown = f"({p[0]:g}, {p[1]:g}, {p[2]:g}) m"
-    top = float(robot.exit_points[:, 2].min())
+    top = float(robot.exit_points[:, 2].max())  # pulleys may stand below (crossed)
     floor = float(surface.height(p[:1], p[1:2])[0])
     if not _inside_footprint(robot, p[:2]):
         raise ScenarioError(f"initial.position: {shown} is outside the robot's frame (the exit "
                             f"points' footprint: {_footprint_text(robot)})")
     if not p[2] < top:
         raise ScenarioError(f"initial.position: {shown} is outside the robot's frame (above "
-                            f"the lowest exit point, z = {top:g} m)")
+                            f"the highest exit point, z = {top:g} m)")
     if not p[2] > floor:
         raise ScenarioError(f"initial.position: {shown} is below the surface (z = {floor:.3f} m "
                             f"there)")
