@@ -58,7 +58,8 @@ class RobotConfig:
 
     preset: str = _f("acrobot", "-", "robot geometry, a preset of cdprfollow.model.robots "
                      "(built in: 'acrobot', docs/design.md §3: ACROBOT exit points, anchors on "
-                     "the paper's 0.18×0.18×0.15 m platform; `cdpr-follow robots` lists them); "
+                     "the paper's 0.18×0.18×0.15 m platform; 'cogiro', CoGiRo from CASPR's "
+                     "model library, docs/robots.md; `cdpr-follow robots` lists them); "
                      "empty when `exit_points` is given (giving both is refused)", "derived")
     exit_points: list[list[float]] = _f([], "m", "your own robot (docs/robots.md): the cables' "
                                         "exit points a_i in F_w, one [x, y, z] per cable (≥ 6; "
