@@ -270,3 +270,21 @@ def test_members_need_a_composite() -> None:
 
     with pytest.raises(ScenarioError, match="only for surface.kind = composite"):
         load("acrobot", ['surface.members=[{kind="plane"}, {kind="plane"}]'])
+
+
+def test_a_composites_crease_is_found_on_the_surface_itself() -> None:
+    """The crease metrics come from where the member on top changes along the planned path:
+    the composite written as the paper's scene gives the fuselage's crease and metrics."""
+    from cdprfollow.study.experiment import run_experiment
+    from cdprfollow.study.metrics import crossed_creases
+    from cdprfollow.study.scenario import load_scenario as load
+
+    s = load(str(EXAMPLES / "floor_and_panel.toml"))
+    assert crossed_creases(s, build_surface(s)) == pytest.approx((0.55,), abs=1e-8)
+    flat = load("acrobot", ['surface.kind="plane"'])
+    assert crossed_creases(flat, build_surface(flat)) == ()
+    composite = run_experiment(s).metrics
+    fuselage = run_experiment(load("acrobot")).metrics
+    assert composite["has_crease"] and fuselage["has_crease"]
+    for key in ("crease_time_s", "reconvergence_time_s", "max_transient_mm"):
+        assert composite[key] == pytest.approx(fuselage[key], abs=1e-6), key

@@ -559,6 +559,6 @@ def _build_experiment(s: Scenario) -> Experiment:
     settings = MetricSettings(desired_distance=s.task.desired_distance,
                               settling_band=s.task.settling_band,
                               path_start_time=s.trajectory.start_time,
-                              creases=crossed_creases(s),
+                              creases=crossed_creases(s, surface),
                               sensor_positions=tuple(tuple(map(float, p)) for p in positions))
     return Experiment(s, world, controller, rates, settings)

@@ -52,7 +52,7 @@ from scipy.optimize import least_squares
 from cdprfollow.model import spatial
 from cdprfollow.study.log import PHASES, RunLog, _tilt
 from cdprfollow.sim.sensors.distance import DistanceSensorArray
-from cdprfollow.sim.surfaces import Surface
+from cdprfollow.sim.surfaces import Composite, Surface
 
 if TYPE_CHECKING:
     from cdprfollow.study.scenario import Scenario
@@ -90,15 +90,39 @@ class MetricSettings:
     footprint (a 4° cone at 0.2 m is 14 mm wide) and the readings' period."""
 
 
-def crossed_creases(s: Scenario) -> tuple[float, ...]:
+def crossed_creases(s: Scenario, surface: Surface | None = None) -> tuple[float, ...]:
     """The creases of the scenario's surface that the planned path, from the start tag to the
-    target tag, crosses: y_w (m) of each crease line along x_w. The ``fuselage`` has one, at
-    ``surface.crease_y``; the other surfaces none."""
-    if s.surface.kind != "fuselage":
-        return ()
-    y = float(getattr(s.surface, "crease_y"))
+    target tag, crosses: y_w (m) of each crossing (the crease lines are taken along x_w).
+
+    The ``fuselage`` has one, at ``surface.crease_y``. A ``composite`` has one wherever the
+    member on top changes along the path, found on the surface itself (``surface``: the built
+    one) by sampling the path and bisecting each change to 1e-9 m. Other surfaces have none.
+    """
     y0, y1 = float(s.tags.start.xy[1]), float(s.tags.target.xy[1])
-    return (y,) if min(y0, y1) < y < max(y0, y1) else ()
+    if s.surface.kind == "fuselage":
+        y = float(getattr(s.surface, "crease_y"))
+        return (y,) if min(y0, y1) < y < max(y0, y1) else ()
+    if not isinstance(surface, Composite):
+        return ()
+    a, b = np.asarray(s.tags.start.xy, dtype=float), np.asarray(s.tags.target.xy, dtype=float)
+
+    def top(u: np.ndarray) -> np.ndarray:
+        p = a[None, :] + u[:, None] * (b - a)[None, :]
+        return surface.top_member(p[:, 0], p[:, 1])
+
+    u = np.linspace(0.0, 1.0, 2001)
+    members = top(u)
+    creases = []
+    for k in np.flatnonzero(members[1:] != members[:-1]):
+        lo, hi = float(u[k]), float(u[k + 1])
+        while (hi - lo) * float(np.linalg.norm(b - a)) > 1e-9:
+            mid = 0.5 * (lo + hi)
+            if top(np.array([mid]))[0] == members[k]:
+                lo = mid
+            else:
+                hi = mid
+        creases.append(float(a[1] + 0.5 * (lo + hi) * (b[1] - a[1])))
+    return tuple(creases)
 
 
 def sensing_floor(sensors: DistanceSensorArray, surface: Surface, pose: np.ndarray,
