@@ -97,3 +97,19 @@ def test_rendered_camera_takes_resolution_distortion_and_family() -> None:
     assert frame.shape == (600, 800)
     found = cam.detect(frame)
     assert {"start", "target", "reference"} <= set(found)
+
+
+@pytest.mark.parametrize("overrides, words", [
+    # low on the far side of the panel: the panel is between the camera and the start tag
+    (("camera.position=[0.6, 1.6, 0.05]", "camera.look_at=[0.6, 0.35, 0.0]"),
+     "hidden from the camera by the surface"),
+    # under the floor, looking up at the tag's back
+    (("camera.position=[0.6, 0.2, -0.3]", "camera.look_at=[0.6, 0.35, 0.0]"),
+     "faces away from the camera"),
+])
+def test_a_tag_the_surface_hides_is_refused_before_the_run(overrides: tuple[str, ...],
+                                                           words: str) -> None:
+    with pytest.raises(ScenarioError) as err:
+        build_experiment(load_scenario("acrobot", overrides))
+    text = str(err.value)
+    assert text.startswith("tags.start.xy:") and words in text and "\n" not in text

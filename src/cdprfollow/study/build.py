@@ -238,9 +238,12 @@ def camera_spec(s: Scenario) -> CameraSpec:
 
 
 def check_camera_view(s: Scenario, spec: CameraSpec, tags: dict[str, np.ndarray],
-                      mp_pose: np.ndarray, reference: np.ndarray | None = None) -> None:
+                      mp_pose: np.ndarray, reference: np.ndarray | None = None,
+                      surface: Surface | None = None) -> None:
     """Refuse, before the run, a tag the camera cannot see at the start: its centre, projected
-    with the nominal intrinsics, behind the camera or outside the image.
+    with the nominal intrinsics, behind the camera or outside the image; for a tag on the
+    surface (start, target, reference), also a tag that faces away from the camera or that
+    the surface hides (the line of sight meets the surface before the tag).
 
     Args:
         s: the scenario (for the field names).
@@ -271,6 +274,24 @@ def check_camera_view(s: Scenario, spec: CameraSpec, tags: dict[str, np.ndarray]
             raise ScenarioError(f"{key}: {shown} is outside the camera's image (at ({u:.0f}, "
                                 f"{v:.0f}) px of {spec.width}×{spec.height}; move the tag or "
                                 f"camera.position, camera.look_at)")
+        if name != "mp" and surface is not None:
+            _check_line_of_sight(key, shown, spec.pose[:3, 3], pose, surface)
+
+
+def _check_line_of_sight(key: str, shown: str, eye: np.ndarray, pose: np.ndarray,
+                         surface: Surface) -> None:
+    """A tag on the surface must face the camera and the surface must not hide it."""
+    to_eye = eye - pose[:3, 3]
+    dist = float(np.linalg.norm(to_eye))
+    if float(pose[:3, 2] @ to_eye) <= 0.0:
+        raise ScenarioError(f"{key}: {shown} faces away from the camera (its side of the "
+                            f"surface is not in view); move the tag or camera.position")
+    # cast from the camera towards the tag: a hit well before the tag means the surface hides it
+    hit = float(surface.ray_cast(eye[None, :], (-to_eye / dist)[None, :])[0])
+    if hit < dist - 1e-3:
+        raise ScenarioError(f"{key}: {shown} is hidden from the camera by the surface (the "
+                            f"line of sight meets it {dist - hit:.3f} m before the tag); move "
+                            f"the tag or camera.position")
 
 
 def build_camera(s: Scenario, spec: CameraSpec, surface: Surface,
@@ -541,7 +562,7 @@ def _build_experiment(s: Scenario) -> Experiment:
         reference = (tag_pose_on_surface(surface, s.tags.reference.xy,
                                          s.tags.reference.yaw_deg)
                      if s.camera.model == "rendered" else None)
-        check_camera_view(s, cam_spec, tags, initial_pose(s) @ mounting, reference)
+        check_camera_view(s, cam_spec, tags, initial_pose(s) @ mounting, reference, surface)
         camera = build_camera(s, cam_spec, surface, rng["camera"], true_robot)
     with _Step("world"):
         world = World(plant=plant, surface=surface, sensors=sensors, camera=camera,
