@@ -38,6 +38,7 @@ _EXPORTS: dict[str, str] = {
     "CylinderPatch": "sim.surfaces",
     "Composite": "sim.surfaces",
     "HeightMap": "sim.surfaces",
+    "MeshSurface": "sim.surfaces",
     # scenarios, runs, the simulator
     "Scenario": "study.scenario",
     "load_scenario": "study.scenario",
@@ -107,5 +108,6 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the same names, imported eagerl
     from cdprfollow.model.robots import acrobot
     from cdprfollow.study.scenario import Scenario, load_scenario, scenario_from_dict
     from cdprfollow.sim.world import Rates, World
-    from cdprfollow.sim.surfaces import Composite, CylinderPatch, HeightMap, Plane, Surface
+    from cdprfollow.sim.surfaces import (Composite, CylinderPatch, HeightMap, MeshSurface,
+                                         Plane, Surface)
     from cdprfollow.study.sweep import load_results, parse_grid, run_sweep
