@@ -372,29 +372,39 @@ def _watch_parent(parent: int, period: float = 0.5) -> None:
     threading.Thread(target=watch, name="cdpr-follow-parent-watch", daemon=True).start()
 
 
+def _indexed_run(job: tuple[int, dict[str, Any]]) -> tuple[int, dict[str, Any]]:
+    """``(i, run_point(data))``: a pool task that says which job it was."""
+    i, data = job
+    return i, run_point(data)
+
+
 def _run_local(jobs: list[tuple[Point, dict[str, Any]]], workers: int
                ) -> Iterator[tuple[Point, dict[str, Any]]]:
+    """Each job's row, in the order they finish, on a pool of ``workers`` processes.
+
+    An interrupted sweep (SIGINT/SIGTERM, or the caller closing this generator) terminates
+    the pool at once: :meth:`multiprocessing.pool.Pool.terminate` stops the workers and its
+    queues without waiting for them, and each worker also ends by itself when the sweep's
+    process is gone (:func:`_watch_parent`, for a SIGKILL).
+    """
     if workers <= 1 or len(jobs) <= 1:
         for point, data in jobs:
             yield point, run_point(data)
         return
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    import multiprocessing
 
-    pool = ProcessPoolExecutor(max_workers=workers, initializer=_watch_parent,
-                               initargs=(os.getpid(),))
+    pool = multiprocessing.Pool(processes=min(workers, len(jobs)), initializer=_watch_parent,
+                                initargs=(os.getpid(),))
     try:
-        futures = {pool.submit(run_point, data): point for point, data in jobs}
-        for fut in as_completed(futures):
-            yield futures[fut], fut.result()
+        tasks = [(i, data) for i, (_, data) in enumerate(jobs)]
+        for i, row in pool.imap_unordered(_indexed_run, tasks):
+            yield jobs[i][0], row
     except BaseException:
-        # an interrupted sweep: drop what is queued and stop the runs in progress
-        processes = list(getattr(pool, "_processes", {}).values())
-        pool.shutdown(wait=False, cancel_futures=True)
-        for proc in processes:
-            proc.terminate()
+        pool.terminate()
+        pool.join()
         raise
-    else:
-        pool.shutdown(wait=True)
+    pool.close()
+    pool.join()
 
 
 def _connect_dask(address: str) -> Any:
@@ -546,6 +556,9 @@ def run_sweep(scenario: str, grid: dict[str, list[str]], seeds: Sequence[int], o
                     if on_row is not None:
                         on_row(point, full)
             finally:
+                close = getattr(rows, "close", None)
+                if close is not None:
+                    close()  # an interrupted sweep stops its pool now, not at exit
                 writer.close()
                 bar.close()
                 if client is not None:
