@@ -356,12 +356,19 @@ def _progress(total: int, initial: int, label: str) -> _Progress:
 
 
 def _watch_parent(parent: int, period: float = 0.5) -> None:
-    """Worker initializer: end this worker when its parent process is gone.
+    """Pool worker initializer: the worker obeys its parent, and ends when the parent is gone.
 
-    A pool's workers are not killed with the sweep's process (SIGKILL cannot be caught); each
+    A worker is forked from a sweep that turns SIGINT/SIGTERM into ``RunInterrupted``; it
+    takes back the default SIGTERM (so that the pool's ``terminate`` ends it at once, wherever
+    it is) and ignores SIGINT (a Ctrl-C reaches the whole process group; the sweep decides).
+    A pool's workers are not killed with the sweep's process (SIGKILL cannot be caught): each
     worker polls its parent id and exits when it changes (the worker was re-parented).
     """
+    import signal
     import threading
+
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     def watch() -> None:
         while True:
