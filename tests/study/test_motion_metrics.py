@@ -115,20 +115,56 @@ def test_motion_metrics_are_relative_to_each_beams_offset() -> None:
     assert set(m["segments"]) == {"approach", "end"}
 
 
+def _level_beams(roll: float, height: float = S_STAR) -> np.ndarray:
+    """The perpendicular distances from the sensors of a platform rolled by ``roll`` (rad)
+    about x_w at ``height`` above the plane z = 0 (the ultrasonic beam's nearest echo)."""
+    rot = spatial.so3_exp([roll, 0.0, 0.0]) @ LEVEL
+    return height + (np.asarray(POSITIONS) @ rot.T)[:, 2]
+
+
 def test_tilt_deviation_is_measured_from_the_floors_tilt() -> None:
-    """A platform rolled by β + φ against a floor tilted by β deviates by φ, not β + φ."""
-    offsets = np.zeros(3)
+    """The offsets put the platform at rest rolled by β against the plane; rolled by β + φ
+    it deviates by asin(sin(β + φ) − sin β) ≈ φ cos β (the readings' plane), not β + φ; the
+    floor's own tilt β is reported apart."""
     k = 100
     beta, phi = math.radians(2.0), math.radians(0.5)
-    roll = np.full(k, beta + phi)
-    log, _ = _straight_run(np.zeros((k, 3)), offsets, roll=roll)
+    offsets = S_STAR - _level_beams(beta)            # at rest: every reading at s*
+    log, _ = _straight_run(np.zeros((k, 3)), offsets, roll=np.full(k, beta + phi))
+    log.cols["strue"][10:10 + k] = _level_beams(beta + phi)
     floor = spatial.make_pose(spatial.so3_exp([beta, 0.0, 0.0]) @ LEVEL, [0.6, 0.7, S_STAR])
     m = motion_metrics(log, offsets, Plane(), MetricSettings(sensor_positions=POSITIONS), floor)
+    expected = math.degrees(math.asin(math.sin(beta + phi) - math.sin(beta)))
+    assert expected == pytest.approx(0.5, abs=0.001)
     assert m["tilt"]["floor_deg"] == pytest.approx(2.0, abs=1e-9)
-    assert m["tilt"]["rms_deg"] == pytest.approx(0.5, abs=1e-9)
-    assert m["tilt"]["max_deg"] == pytest.approx(0.5, abs=1e-9)
-    assert m["tilt"]["off_creases"]["max_deg"] == pytest.approx(0.5, abs=1e-9)
+    assert m["tilt"]["rms_deg"] == pytest.approx(expected, abs=1e-9)
+    assert m["tilt"]["max_deg"] == pytest.approx(expected, abs=1e-9)
+    assert m["tilt"]["off_creases"]["max_deg"] == pytest.approx(expected, abs=1e-9)
     assert "at_creases" not in m["tilt"]  # no crease
+
+
+def test_a_platform_holding_its_readings_on_a_curve_has_no_tilt_deviation() -> None:
+    """Rolling with a cylinder's normal while every reading stays at s*: zero deviation,
+    although the platform's tilt against the normal under its origin is not zero (its
+    sensors are not centred)."""
+    k = 50
+    rolls = np.linspace(0.0, math.radians(6.0), k)
+    offsets = np.array([1e-3, -2e-3, 0.5e-3])
+    log, _ = _straight_run(np.zeros((k, 3)), offsets, roll=rolls)
+    m = motion_metrics(log, offsets, Plane(), MetricSettings(sensor_positions=POSITIONS), None)
+    assert m["tilt"]["max_deg"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_the_laser_beam_model_measures_the_plane_of_its_hit_points() -> None:
+    """A laser (``beam="ray"``) reading a plane tilted by φ about x_p: the hit points' plane
+    is tilted by φ."""
+    k = 20
+    phi = math.radians(1.5)
+    log, _ = _straight_run(np.zeros((k, 3)), np.zeros(3))
+    y = np.asarray(POSITIONS)[:, 1]
+    log.cols["strue"][10:10 + k] = S_STAR + np.tan(phi) * y
+    m = motion_metrics(log, np.zeros(3), Plane(), MetricSettings(sensor_positions=POSITIONS),
+                       None, beam="ray")
+    assert m["tilt"]["max_deg"] == pytest.approx(1.5, abs=1e-9)
 
 
 def test_segments_follow_the_surface_along_the_path() -> None:

@@ -44,13 +44,17 @@ fail. Computing the metrics never raises on a finished run's log.
 
 from __future__ import annotations
 
+import math
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.optimize import least_squares
 
+from cdprfollow.control.tasks import Beam, estimate_plane
+from cdprfollow.errors import ModelError
 from cdprfollow.model import spatial
 from cdprfollow.study.log import PHASES, RunLog, _tilt
 from cdprfollow.sim.sensors.distance import DistanceSensorArray
@@ -395,7 +399,10 @@ def _compute_metrics(log: RunLog, sensors: DistanceSensorArray, surface: Surface
         if not np.isfinite(out[name]) and name not in why:
             why[name] = generic.get(name, "not finite")
     out["motion"] = motion_metrics(log, sensors.calibration_offsets, surface, settings,
-                                   floor_pose if np.isfinite(floor_o) else None)
+                                   floor_pose if np.isfinite(floor_o) else None,
+                                   sensor_positions=np.asarray(sensors.positions),
+                                   sensor_axis=tuple(map(float, sensors.axis)),
+                                   beam="ray" if sensors.spec.kind == "laser" else "normal")
     out["unavailable"] = why
     return out
 
@@ -469,6 +476,33 @@ def tilt_vectors(rotations: np.ndarray, positions: np.ndarray, surface: Surface)
     return out
 
 
+def reading_plane_tilts(readings: np.ndarray, sensor_positions: np.ndarray,
+                        sensor_axis: Sequence[float] = (0.0, 0.0, 1.0),
+                        beam: Beam = "normal") -> np.ndarray:
+    """Angle (rad) between the beam axis and the normal of the plane each row of readings
+    gives (:func:`~cdprfollow.control.tasks.estimate_plane`), (T,); NaN where a row has fewer
+    than three finite readings or no plane fits them. Zero for a row of equal readings.
+
+    Args:
+        readings: distances (m), (T, n).
+        sensor_positions: O_pS_i in F_p (m), (n, 3).
+        sensor_axis: the beams' direction in F_p.
+        beam: ``"normal"`` (ultrasonic) or ``"ray"`` (laser).
+    """
+    axis = np.asarray(sensor_axis, dtype=float)
+    axis = axis / np.linalg.norm(axis)
+    out = np.full(readings.shape[0], np.nan)
+    if sensor_positions.shape[0] < 3 or sensor_positions.shape[0] != readings.shape[1]:
+        return out
+    for k in np.flatnonzero(np.sum(np.isfinite(readings), axis=1) >= 3):
+        try:
+            normal, _ = estimate_plane(sensor_positions, readings[k], axis, beam=beam)
+        except ModelError:
+            continue
+        out[k] = math.acos(min(1.0, max(-1.0, float(normal @ axis))))
+    return out
+
+
 def motion_segments(log: RunLog, surface: Surface, settings: MetricSettings
                     ) -> dict[str, np.ndarray]:
     """The motion segments the surface defines along the path, as masks over the log's ticks.
@@ -524,7 +558,10 @@ def motion_segments(log: RunLog, surface: Surface, settings: MetricSettings
 
 
 def motion_metrics(log: RunLog, offsets: np.ndarray, surface: Surface,
-                   settings: MetricSettings, floor_pose: np.ndarray | None) -> dict[str, Any]:
+                   settings: MetricSettings, floor_pose: np.ndarray | None, *,
+                   sensor_positions: np.ndarray | None = None,
+                   sensor_axis: Sequence[float] = (0.0, 0.0, 1.0),
+                   beam: Beam = "normal") -> dict[str, Any]:
     """The error while the platform moves, relative to the run's own floor (``motion`` in
     ``metrics.json``; docs/experiment.md lists every key).
 
@@ -542,11 +579,27 @@ def motion_metrics(log: RunLog, offsets: np.ndarray, surface: Surface,
     :func:`motion_segments`; ``max_beam_mm`` is the largest ``max_mm`` of the beams (the
     leading beam's, at a crease). ``path_duration_s`` and ``segments`` give the durations (s).
 
-    ``tilt``: the true tilt vector (θu in F_p, :func:`tilt_vectors`) against its floor, the
-    tilt vector of the platform holding every reading at s* at the final position
-    (``floor_pose``): ``floor_deg``, and the norm of the difference (deg) as ``rms_deg`` /
-    ``max_deg`` over the path, ``off_creases`` and ``at_creases`` (inside the creases'
-    segments; only with a crease) separately. Only true (the controller has no normal).
+    ``tilt``: the platform's tilt against its floor, the angle (deg) between the beam axis
+    and the normal of the plane that the noiseless readings ``strue_i + o_i`` give
+    (:func:`~cdprfollow.control.tasks.estimate_plane` with the sensors' beam model) — zero
+    wherever the platform holds every reading at s*, which is where its sensors put it at
+    rest, on a plane or a curve alike: ``rms_deg`` / ``max_deg`` over the path,
+    ``off_creases`` and ``at_creases`` (inside the creases' segments; only with a crease)
+    separately; and ``floor_deg``, the true tilt (:func:`tilt_vectors`, against the normal
+    under the platform's origin) of the platform at rest at the final position
+    (``floor_pose``), for information: it is what the offsets cost in orientation. Only true
+    (the controller has no noiseless reading).
+
+    Args:
+        log: the run's log.
+        offsets: the sensors' calibration offsets o_i (m), (n,).
+        surface: the true surface.
+        settings: the metric settings (creases, sensor positions for the segments).
+        floor_pose: the at-rest pose at the end (4 × 4), or None.
+        sensor_positions: O_pS_i (m), (n, 3), for the tilt's plane; None:
+            ``settings.sensor_positions``.
+        sensor_axis: the beams' direction in F_p.
+        beam: the sensors' beam model, ``"normal"`` (ultrasonic) or ``"ray"`` (laser).
     """
     t = log["t"]
     if t.size < 2:
@@ -577,12 +630,13 @@ def motion_metrics(log: RunLog, offsets: np.ndarray, surface: Surface,
             out[kind][name] = stats
         beams = [v["max_mm"] for k, v in out[kind].items() if k.startswith("beam_")]
         out[kind]["max_beam_mm"] = _nanmax(np.asarray(beams, dtype=float))
-    rot = _rotations(log)
-    pos = np.column_stack([log["true_x"], log["true_y"], log["true_z"]])
-    tu = tilt_vectors(rot, pos, surface)
     floor_tu = (tilt_vectors(floor_pose[None, :3, :3], floor_pose[None, :3, 3], surface)[0]
                 if floor_pose is not None else np.full(3, np.nan))
-    tilt_dev = np.linalg.norm(tu - floor_tu[None, :], axis=1)
+    positions = np.asarray(settings.sensor_positions if sensor_positions is None
+                           else sensor_positions, dtype=float)
+    readings = strue + np.asarray(offsets, dtype=float)[None, :]
+    readings[~path] = np.nan                       # only the path's ticks are summarised
+    tilt_dev = reading_plane_tilts(readings, positions, sensor_axis, beam)
     at = np.zeros(t.shape, dtype=bool)
     for seg, mask in segments.items():
         if seg.startswith("crease_"):
