@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from cdprfollow import cli
@@ -145,6 +146,50 @@ def test_a_killed_run_keeps_a_readable_log(tmp_path: Path, sig: signal.Signals) 
     assert data["t"][-1] == pytest.approx(metrics["simulated_time_s"])
     assert (out / "events.csv").exists()
     assert not _temporaries(out)
+
+
+def test_a_signal_during_a_flush_does_not_write_its_rows_twice(tmp_path: Path) -> None:
+    """SIGTERM arriving right after a flush's rows reach the file, before the log has
+    counted them: the log's last flush (its close) must not write them again."""
+    from cdprfollow.study.build import build_experiment
+    from cdprfollow.study.experiment import simulate
+    from cdprfollow.study.log import RunLog
+    from cdprfollow.study.scenario import load_scenario
+    from cdprfollow.study.signals import interruptible
+
+    s = load_scenario("acrobot", ["simulation.duration=2", "trajectory.start_time=1"])
+    exp = build_experiment(s)
+    path = tmp_path / "log.csv"
+    log = RunLog.for_world(exp.world, path, flush_every=5)
+    assert log._file is not None
+    real = log._file
+
+    class SignalAfterWrite:
+        """The log's file; the first write that carries rows is followed by SIGTERM."""
+
+        def __init__(self) -> None:
+            self.fired = False
+
+        def write(self, text: str) -> int:
+            n = real.write(text)
+            if text and not self.fired:
+                self.fired = True
+                os.kill(os.getpid(), signal.SIGTERM)
+            return n
+
+        def __getattr__(self, name: str):
+            return getattr(real, name)
+
+    wrapper = SignalAfterWrite()
+    log._file = wrapper  # type: ignore[assignment]
+    with pytest.raises(RunInterrupted), interruptible():
+        simulate(exp.world, exp.controller, s.simulation.duration, exp.rates, log)
+    assert wrapper.fired
+    log._file = real
+    log.close()
+    data = read_csv_log(path)
+    assert data["t"].size == len(log.array()) >= 5
+    assert np.all(np.diff(data["t"]) > 0)
 
 
 def test_atomic_write_replaces_or_keeps(tmp_path: Path) -> None:

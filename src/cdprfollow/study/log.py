@@ -57,6 +57,7 @@ from scipy.spatial.transform import Rotation
 from cdprfollow.errors import CdprFollowError, OutputError
 from cdprfollow.model import spatial
 from cdprfollow.sim.record import MEASURED_TAGS, PHASES, TickRecord, counts, log_columns
+from cdprfollow.study.signals import deferred
 
 if TYPE_CHECKING:
     from cdprfollow.model.cdpr import Cdpr
@@ -260,14 +261,18 @@ class RunLog:
         self._blocks = [data]
         assert self._file is not None
         start = time.perf_counter()
-        try:
-            end = self._file.tell()
-            self._file.write("".join(",".join(map(repr, row)) + "\n"
-                                     for row in data[self._written:].tolist()))
-            self._file.flush()
-        except OSError as exc:  # a full disk: cut back to the last whole row, then say so
-            self._fail(exc, end)
-        self._written = data.shape[0]
+        text = "".join(",".join(map(repr, row)) + "\n" for row in data[self._written:].tolist())
+        # A signal that interrupted the run (RunInterrupted) between the write and the count
+        # would make the last flush write these rows a second time: it waits until both are
+        # done.
+        with deferred():
+            try:
+                end = self._file.tell()
+                self._file.write(text)
+                self._file.flush()
+            except OSError as exc:  # a full disk: cut back to the last whole row, then say so
+                self._fail(exc, end)
+            self._written = data.shape[0]
         self.write_time += time.perf_counter() - start
 
     def _fail(self, exc: OSError, keep: int | None = None) -> None:
