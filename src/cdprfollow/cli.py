@@ -14,6 +14,8 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+import os
+import signal
 import sys
 from typing import Any
 from collections.abc import Iterator
@@ -674,7 +676,9 @@ _COMMANDS = ("run", "replay", "scenarios", "robots", "compare", "sweep", "camera
 def _dispatch(args: argparse.Namespace) -> int:
     """Run a parsed command; every error of the project becomes one line on stderr."""
     try:
-        return int(args.func(args))
+        code = int(args.func(args))
+        sys.stdout.flush()  # a reader that went away shows here, not at the interpreter's exit
+        return code
     except RunInterrupted as exc:
         print(f"cdpr-follow: {exc}; the log written so far and a metrics.json marked "
               f"\"interrupted\" are kept", file=sys.stderr)
@@ -685,6 +689,13 @@ def _dispatch(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         print("cdpr-follow: interrupted (the log written so far is kept)", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # stdout's reader went away (``cdpr-follow run … | head``): stop quietly, as a
+        # shell tool does; what is left to print goes nowhere (no traceback at exit).
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+        return 128 + signal.SIGPIPE
 
 
 if __name__ == "__main__":

@@ -108,3 +108,18 @@ def test_the_library_does_not_print(repo_root) -> None:
                  for i, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1)
                  if re.search(r"(?<![\w.])print\(", line)]
     assert not offenders, offenders
+
+
+def test_a_reader_that_goes_away_ends_the_command_quietly() -> None:
+    """``cdpr-follow scenarios | head -0``: exit status 128 + SIGPIPE, no traceback."""
+    import signal
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "cdprfollow.cli", "scenarios"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert proc.stdout is not None and proc.stderr is not None
+    proc.stdout.close()  # before the interpreter has even imported the package
+    err = proc.stderr.read()
+    assert proc.wait(timeout=120) == 128 + signal.SIGPIPE
+    assert "Traceback" not in err and "Exception ignored" not in err
