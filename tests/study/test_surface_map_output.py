@@ -66,6 +66,30 @@ def test_registration_recovers_a_rigid_displacement() -> None:
     assert np.max(point_to_surface(Plane(), flat)) > 1e-3  # the shape does not fit a plane
 
 
+@pytest.mark.parametrize("kind", ["cylinder", "plane"])
+def test_registration_on_a_surface_with_a_symmetry_does_not_run_away(kind: str) -> None:
+    """A cylinder (any rotation about its axis) or a plane (its own rotations and slides)
+    does not determine every rigid motion: the registration must leave those alone, and lay
+    a displaced strip with 0.3 mm of noise back on the surface to within the noise."""
+    from cdprfollow.model import spatial
+    from cdprfollow.sim.surfaces import CylinderPatch
+
+    surface = (CylinderPatch((0.0, 0.75, -0.8), (1.0, 0.0, 0.0), 0.9) if kind == "cylinder"
+               else Plane(normal=(0.0, -0.3, 1.0), point=(0.0, 0.0, 0.1)))
+    rng = np.random.default_rng(2)
+    xy = np.column_stack([rng.uniform(0.55, 0.65, 800), rng.uniform(0.35, 0.85, 800)])
+    noise = 3e-4
+    pts = np.column_stack([xy, surface.height(xy[:, 0], xy[:, 1])])
+    pts += noise * rng.normal(size=pts.shape)
+    r = spatial.so3_exp(np.radians([0.8, -0.4, 0.3]))
+    moved = (pts - pts.mean(0)) @ r.T + pts.mean(0) + [0.002, 0.005, -0.004]
+    assert np.sqrt(np.mean(point_to_surface(surface, moved) ** 2)) > 3e-3
+    T, back = register(moved, surface)
+    d = point_to_surface(surface, back)
+    assert np.sqrt(np.mean(d ** 2)) < 1.2 * noise
+    assert np.degrees(np.linalg.norm(spatial.so3_log(T[:3, :3]))) < 5.0
+
+
 def test_the_default_run_writes_its_map_and_meets_the_shape_goal(tmp_path: Path) -> None:
     out = tmp_path / "run"
     assert cli.main(["run", "--out", str(out), "--no-figures", "-q"]) == 0

@@ -122,21 +122,41 @@ def point_to_surface(surface: Surface, q: Array) -> Array:
     return np.linalg.norm(q - cp, axis=1)
 
 
+def _robust_cost(surface: Surface, q: Array, scale: float) -> float:
+    """The soft-L1 cost Σ 2 s² (√(1 + (d/s)²) − 1) (m²) of the points' exact distances to the
+    surface (:func:`point_to_surface`); a point without a closest point counts as 1 m away,
+    so that moving points off the surface's domain never pays."""
+    d = point_to_surface(surface, q)
+    d = np.where(np.isfinite(d), d, 1.0)
+    return float(np.sum(2.0 * scale * scale * (np.sqrt(1.0 + (d / scale) ** 2) - 1.0)))
+
+
 def register(points: Array, surface: Surface, scale: float = 2e-3, iterations: int = 50
              ) -> tuple[Array, Array]:
     """The rigid transform that best lays the points onto the surface.
 
-    Iteratively reweighted Gauss–Newton on the first-order point-to-surface distances
+    Iteratively reweighted Levenberg–Marquardt on the first-order point-to-surface distances
     (z − h)/√(1 + |∇h|²), with the weights of a soft-L1 loss of scale ``scale`` (m): each step
     solves for a small rotation about the points' centroid and a translation, whose Jacobian
-    rows are ((q − c) × n, n) with n the surface's unit normal; from the identity, until a
-    step is below 1e-10 m.
+    rows are ((q − c) × n, n) with n the surface's unit normal (the rotation columns scaled by
+    the points' spread, so that every column is in metres); from the identity, until a step
+    is below 1e-10 m.
+
+    A surface with a symmetry does not determine every rigid motion (a plane: its two slides
+    and the turn about its normal; a cylinder: the turn about its axis; the default scene: the
+    slide along its crease). In those directions the linearised problem is flat to first
+    order only, and a Gauss–Newton step along them may be huge: the damping μ (raised ×4
+    when a step does not lower the soft-L1 cost of the *exact* point-to-surface distances,
+    lowered ÷3 when it does) keeps steps where the model holds. A point off the surface's
+    domain (off a cylinder's strip) counts as 1 m away, so leaving the domain never pays.
 
     Returns:
         (T, moved points): T (4×4) maps the map's points onto the surface.
     """
     q = np.array(points, dtype=float)
     total = np.eye(4)
+    cost = _robust_cost(surface, q, scale)
+    mu = -1.0
     for _ in range(iterations):
         c = np.mean(q, axis=0)
         r = _signed_distance(surface, q)
@@ -146,12 +166,27 @@ def register(points: Array, surface: Surface, scale: float = 2e-3, iterations: i
         g = surface.gradient(q[ok, 0], q[ok, 1])
         n = np.column_stack([-g, np.ones(g.shape[0])])
         n /= np.linalg.norm(n, axis=1, keepdims=True)
-        jac = np.hstack([np.cross(q[ok] - c, n), n])
+        spread = max(float(np.sqrt(np.mean(np.sum((q[ok] - c) ** 2, axis=1)))), 1e-9)
         w = np.sqrt(1.0 / np.sqrt(1.0 + (r[ok] / scale) ** 2))
-        delta = np.linalg.lstsq(w[:, None] * jac, -w * r[ok], rcond=None)[0]
-        rot = spatial.so3_exp(delta[:3])
-        step = spatial.make_pose(rot, c + delta[3:] - rot @ c)
-        q = q @ rot.T + step[:3, 3]
+        u, sv, vt = np.linalg.svd(w[:, None] * np.hstack([np.cross(q[ok] - c, n) / spread, n]),
+                                  full_matrices=False)
+        b = u.T @ (-w * r[ok])
+        if mu < 0.0:
+            mu = 1e-6 * float(sv[0]) ** 2
+        for _attempt in range(40):
+            delta = vt.T @ (sv * b / (sv * sv + mu))
+            delta[:3] /= spread
+            rot = spatial.so3_exp(delta[:3])
+            step = spatial.make_pose(rot, c + delta[3:] - rot @ c)
+            trial = q @ rot.T + step[:3, 3]
+            trial_cost = _robust_cost(surface, trial, scale)
+            if trial_cost <= cost:
+                mu /= 3.0
+                break
+            mu *= 4.0
+        else:
+            break  # no step lowers the cost: at the minimum to round-off
+        q, cost = trial, trial_cost
         total = step @ total
         if np.linalg.norm(delta[3:]) + np.linalg.norm(delta[:3]) * 0.1 < 1e-10:
             break
