@@ -383,8 +383,23 @@ def _progress(total: int, initial: int, label: str) -> _Progress:
     return _Progress(total, initial, label, enabled=not quiet)
 
 
+WORKER_BLAS_THREADS = 1
+"""BLAS threads of each pool worker. A run works on tiny matrices (its loop already runs on
+one BLAS thread); W workers with one BLAS thread per core each would put W × cores threads
+on the machine's cores during a run's build and metrics."""
+
+
+def _init_worker(parent: int) -> None:
+    """Pool worker initializer: one BLAS thread (:data:`WORKER_BLAS_THREADS`), and
+    :func:`_watch_parent`."""
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=WORKER_BLAS_THREADS, user_api="blas")  # for the worker's life
+    _watch_parent(parent)
+
+
 def _watch_parent(parent: int, period: float = 0.5) -> None:
-    """Pool worker initializer: the worker obeys its parent, and ends when the parent is gone.
+    """The pool worker obeys its parent, and ends when the parent is gone.
 
     A worker is forked from a sweep that turns SIGINT/SIGTERM into ``RunInterrupted``; it
     takes back the default SIGTERM (so that the pool's ``terminate`` ends it at once, wherever
@@ -420,7 +435,8 @@ def _run_local(jobs: list[tuple[Point, dict[str, Any]]], workers: int
     An interrupted sweep (SIGINT/SIGTERM, or the caller closing this generator) terminates
     the pool at once: :meth:`multiprocessing.pool.Pool.terminate` stops the workers and its
     queues without waiting for them, and each worker also ends by itself when the sweep's
-    process is gone (:func:`_watch_parent`, for a SIGKILL).
+    process is gone (:func:`_watch_parent`, for a SIGKILL). The workers are forked after the
+    run's modules are imported here, and run on one BLAS thread each (:func:`_init_worker`).
     """
     if workers <= 1 or len(jobs) <= 1:
         for point, data in jobs:
@@ -428,7 +444,11 @@ def _run_local(jobs: list[tuple[Point, dict[str, Any]]], workers: int
         return
     import multiprocessing
 
-    pool = multiprocessing.Pool(processes=min(workers, len(jobs)), initializer=_watch_parent,
+    # what a run imports (about a second of CPU): once here, shared by the forked workers,
+    # rather than once in each worker's first run
+    import cdprfollow.study.experiment  # noqa: F401
+
+    pool = multiprocessing.Pool(processes=min(workers, len(jobs)), initializer=_init_worker,
                                 initargs=(os.getpid(),))
     try:
         tasks = [(i, data) for i, (_, data) in enumerate(jobs)]
