@@ -269,11 +269,13 @@ class _ResultsWriter:
         self.path = path
         self.lead = ["run_id", *grid_keys, "seed", "status", "error"]
         self.header, self.rows = _read_table(path)
+        self._ids = {r.get("run_id") for r in self.rows}  # a row's check is O(1), not O(rows)
 
     def write(self, row: dict[str, Any]) -> None:
         cells = {k: _cell(v) for k, v in row.items()}
-        known = self.header is not None and set(cells) <= set(self.header)
-        fresh = all(r.get("run_id") != cells["run_id"] for r in self.rows)
+        known = self.header is not None and cells.keys() <= set(self.header)
+        fresh = cells["run_id"] not in self._ids
+        self._ids.add(cells["run_id"])
         if known and fresh:
             assert self.header is not None
             self.rows.append(cells)

@@ -5,6 +5,7 @@ field path, what was expected and what was given."""
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import types
 import typing
@@ -104,8 +105,14 @@ def _check_range(value: float, path: str, meta: dict[str, Any]) -> None:
         raise ScenarioError(f"{path}: expected a value ≤ {hi:g}{unit}, got {value:g}")
 
 
+@functools.cache
+def _type_hints(cls: type) -> dict[str, Any]:
+    """``typing.get_type_hints(cls)``, resolved once per schema class."""
+    return typing.get_type_hints(cls)
+
+
 def _build(cls: type, data: dict[str, Any], prefix: str = "") -> Any:
-    hints = typing.get_type_hints(cls)
+    hints = _type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     for key in data:
         if key not in fields:
