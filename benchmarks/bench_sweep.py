@@ -1,7 +1,8 @@
 """Sweeps without overhead: the sweep engine against in-process runs, and its scaling.
 
 Three measurements of the default scenario (``acrobot``), ``RUNS`` seeds each, in the same
-process:
+process, interleaved ``REPS`` times (in-process, one worker, two workers, again …) so that
+each sees the same machine load, the best of each kept:
 
 * in-process: ``run_experiment(load_scenario("acrobot", seed=s))`` one after the other (the
   scenario's loading and the run's metrics included, as a sweep's run has them);
@@ -11,34 +12,63 @@ process:
 * ``run_sweep(..., workers=2)``: its speed-up over one worker (target ≥ 1.8×; on a machine
   whose two cores are busy with other work this cannot be met and says so little).
 
+The two-worker speed-up is split in two, from the times at which the rows reach the parent
+(``run_sweep``'s ``on_row``):
+
+* the **steady state** (the target): the time per run once every worker has delivered its
+  first row — (last row − W-th row) / (RUNS − W) for W workers — one worker's over two
+  workers'. This is a long sweep's throughput, which is what a study of hundreds of runs
+  gets;
+* the **fixed cost per sweep**: the whole sweep's wall time minus RUNS × its steady time
+  per run (the parent's validation of every point before anything runs, the pool's start
+  and stop, each worker's first run — imports, copy-on-write of the forked memory — and the
+  last round's imbalance), in seconds and in runs; and the whole sweep's speed-up
+  (information), which this fixed cost lowers the more the fewer the runs.
+
+``RUNS = 8`` (it was 4): with 4 runs, two workers run two rounds and the steady state would
+rest on one interval; 8 runs give three rounds after the first, and amortise the fixed cost
+over twice as many runs in the whole-sweep ratio. Each of the three measurements was taken
+once or twice; now each is the best of ``REPS`` = 2 alike, so that the speed-up is not a
+best-of-two over a single sample.
+
 Memory per worker: the peak resident set of the pool's worker processes
-(``getrusage(RUSAGE_CHILDREN)``, the largest child), and of this process after the
-one-worker sweep, which runs in it. As information, the CPU time per run of the two-worker
-sweep (its process and its workers) over an in-process run's: the engine's own cost, which
-a busy machine does not hide the way it hides the wall-clock speed-up.
+(``getrusage(RUSAGE_CHILDREN)``, the largest child), most of it pages shared with the parent
+that forked it; on Linux also a worker's proportional set size (PSS, the shared pages split
+between the processes that share them) and its private memory, the largest seen on any row
+(``/proc/PID/smaps_rollup`` of the live workers); and of this process after the one-worker
+sweep, which runs in it. As information, the CPU time per run of the two-worker sweep (its
+process and its workers) over an in-process run's: the engine's own cost, which a busy
+machine does not hide the way it hides the wall-clock speed-up; and the parent's own CPU
+time per run during it.
 """
 
 from __future__ import annotations
 
+import multiprocessing
 import resource
 import tempfile
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from cdprfollow.study.experiment import run_experiment
 from cdprfollow.study.scenario import load_scenario
 from cdprfollow.study.sweep import run_sweep
 
-RUNS = 4
+RUNS = 8
+REPS = 2
 TARGET_OVERHEAD = 1.15
 TARGET_SCALING = 1.8
 
 
-def _cpu_s() -> float:
-    """CPU time (s) of this process and of its finished children."""
-    own = resource.getrusage(resource.RUSAGE_SELF)
-    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+def _cpu_s(who: int | None = None) -> float:
+    """CPU time (s) of this process and of its finished children (or of ``who`` only)."""
+    total = 0.0
+    for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN) if who is None else (who,):
+        r = resource.getrusage(w)
+        total += r.ru_utime + r.ru_stime
+    return total
 
 
 def _in_process(seeds: list[int]) -> tuple[float, float]:
@@ -49,15 +79,63 @@ def _in_process(seeds: list[int]) -> tuple[float, float]:
     return (time.perf_counter() - start) / len(seeds), (_cpu_s() - cpu) / len(seeds)
 
 
-def _sweep(seeds: list[int], workers: int) -> tuple[float, float]:
-    """(wall s, CPU s of the sweep and its workers) per run."""
+@dataclass
+class _Sweep:
+    """One sweep's times (s) and its workers' memory (MB)."""
+
+    workers: int
+    wall: float = 0.0
+    cpu: float = 0.0                    # the sweep's process and its workers
+    parent_cpu: float = 0.0
+    rows: list[float] = field(default_factory=list)   # when each row reached the parent
+    pss_mb: float = 0.0
+    private_mb: float = 0.0
+
+    @property
+    def steady(self) -> float:
+        """Wall time per run once every worker has delivered its first row."""
+        w = min(self.workers, len(self.rows) - 1)
+        return (self.rows[-1] - self.rows[w - 1]) / (len(self.rows) - w)
+
+    @property
+    def fixed(self) -> float:
+        """The sweep's wall time beyond its runs at the steady rate."""
+        return self.wall - len(self.rows) * self.steady
+
+
+def _smaps_mb(pid: int) -> tuple[float, float]:
+    """(PSS, private) MB of a live process (Linux), or (0, 0)."""
+    try:
+        text = Path(f"/proc/{pid}/smaps_rollup").read_text()
+    except OSError:
+        return 0.0, 0.0
+    kb = {}
+    for line in text.splitlines()[1:]:
+        parts = line.split()
+        if len(parts) >= 2 and parts[1].isdigit():
+            kb[parts[0].rstrip(":")] = int(parts[1])
+    return kb.get("Pss", 0) / 1024.0, \
+        (kb.get("Private_Clean", 0) + kb.get("Private_Dirty", 0)) / 1024.0
+
+
+def _sweep(seeds: list[int], workers: int) -> _Sweep:
+    out = _Sweep(workers)
+
+    def on_row(point: Any, row: dict[str, Any]) -> None:
+        out.rows.append(time.perf_counter() - start)
+        for child in multiprocessing.active_children():
+            pss, private = _smaps_mb(child.pid or 0)
+            out.pss_mb, out.private_mb = max(out.pss_mb, pss), max(out.private_mb, private)
+
     with tempfile.TemporaryDirectory() as tmp:
-        start, cpu = time.perf_counter(), _cpu_s()
-        summary = run_sweep("acrobot", {}, seeds, Path(tmp) / "sweep", workers=workers)
-        wall, cpu = time.perf_counter() - start, _cpu_s() - cpu
+        start, cpu, own = time.perf_counter(), _cpu_s(), _cpu_s(resource.RUSAGE_SELF)
+        summary = run_sweep("acrobot", {}, seeds, Path(tmp) / "sweep", workers=workers,
+                            on_row=on_row)
+        out.wall = time.perf_counter() - start
+        out.cpu, out.parent_cpu = _cpu_s() - cpu, _cpu_s(resource.RUSAGE_SELF) - own
     if summary.failed:
         raise AssertionError(f"{summary.failed} sweep run(s) failed")
-    return wall / len(seeds), cpu / len(seeds)
+    return out
 
 
 def _max_rss_mb(who: int) -> float:
@@ -67,33 +145,54 @@ def _max_rss_mb(who: int) -> float:
 def run() -> list[dict]:
     seeds = list(range(RUNS))
     _in_process(seeds[:1])                                           # warm up
-    single, one, two = [], [], []
-    for _ in range(2):
+    single: list[tuple[float, float]] = []
+    one: list[_Sweep] = []
+    two: list[_Sweep] = []
+    for _ in range(REPS):
         single.append(_in_process(seeds))
         one.append(_sweep(seeds, 1))
+        two.append(_sweep(seeds, 2))
     rss_self = _max_rss_mb(resource.RUSAGE_SELF)
-    two.append(_sweep(seeds, 2))
     rss_worker = _max_rss_mb(resource.RUSAGE_CHILDREN)
-    (t_single, c_single), (t_one, c_one), (t_two, c_two) = min(single), min(one), min(two)
+    t_single, c_single = min(single)
+    s_one, s_two = min(one, key=lambda s: s.wall), min(two, key=lambda s: s.wall)
+    t_one, t_two = s_one.wall / RUNS, s_two.wall / RUNS
+    steady_one, steady_two = min(s.steady for s in one), min(s.steady for s in two)
+    fixed_two = min(s.fixed for s in two)
     overhead = t_one / t_single
-    scaling = t_one / t_two
+    scaling = steady_one / steady_two
+    pss = max(s.pss_mb for s in two)
+    private = max(s.private_mb for s in two)
+    memory = (f", PSS {pss:.0f} MB, private {private:.0f} MB" if pss else "")
     return [
         {"name": f"sweep, 1 worker, per run ({RUNS} runs; ratio = sweep / in-process run)",
          "median_us": t_one * 1e6, "ref_median_us": t_single * 1e6, "ratio": overhead,
          "target": f"≤ {TARGET_OVERHEAD:g}× an in-process run",
          "pass": overhead <= TARGET_OVERHEAD},
-        {"name": "sweep, 2 workers against 1, per run (ratio = speed-up)",
-         "median_us": t_two * 1e6, "ref_median_us": t_one * 1e6, "ratio": scaling,
+        {"name": "sweep, 2 workers against 1, steady state per run (ratio = speed-up)",
+         "median_us": steady_two * 1e6, "ref_median_us": steady_one * 1e6, "ratio": scaling,
          "target": f"≥ {TARGET_SCALING:g}× one worker", "pass": scaling >= TARGET_SCALING},
+        {"name": f"sweep, 2 workers: fixed cost per sweep (ratio = in runs at the 2-worker "
+                 f"steady rate; information)",
+         "median_us": fixed_two * 1e6, "ref_median_us": steady_two * 1e6,
+         "ratio": fixed_two / steady_two, "target": "", "pass": None},
+        {"name": f"sweep, 2 workers against 1, whole sweep of {RUNS} runs, fixed cost "
+                 f"included (ratio = speed-up; information)",
+         "median_us": t_two * 1e6, "ref_median_us": t_one * 1e6, "ratio": t_one / t_two,
+         "target": "", "pass": None},
         {"name": "sweep, 1 worker: CPU time per run over an in-process run's (information)",
-         "median_us": c_one * 1e6, "ref_median_us": c_single * 1e6,
-         "ratio": c_one / c_single, "target": "", "pass": None},
+         "median_us": s_one.cpu / RUNS * 1e6, "ref_median_us": c_single * 1e6,
+         "ratio": s_one.cpu / RUNS / c_single, "target": "", "pass": None},
         {"name": "sweep, 2 workers: CPU time per run (sweep and workers) over an in-process "
                  "run's (information)",
-         "median_us": c_two * 1e6, "ref_median_us": c_single * 1e6,
-         "ratio": c_two / c_single, "target": "", "pass": None},
-        {"name": f"sweep memory: peak RSS of a pool worker {rss_worker:.0f} MB, "
-                 f"of the one-worker (in-process) sweep {rss_self:.0f} MB", "pass": None},
+         "median_us": s_two.cpu / RUNS * 1e6, "ref_median_us": c_single * 1e6,
+         "ratio": s_two.cpu / RUNS / c_single, "target": "", "pass": None},
+        {"name": "sweep, 2 workers: the parent's own CPU time per run over an in-process "
+                 "run's (information)",
+         "median_us": s_two.parent_cpu / RUNS * 1e6, "ref_median_us": c_single * 1e6,
+         "ratio": s_two.parent_cpu / RUNS / c_single, "target": "", "pass": None},
+        {"name": f"sweep memory: a pool worker's peak RSS {rss_worker:.0f} MB{memory}; "
+                 f"the one-worker (in-process) sweep's peak RSS {rss_self:.0f} MB", "pass": None},
     ]
 
 
