@@ -27,9 +27,14 @@ The two-worker speed-up is split in two, from the times at which the rows reach 
 
 ``RUNS = 8`` (it was 4): with 4 runs, two workers run two rounds and the steady state would
 rest on one interval; 8 runs give three rounds after the first, and amortise the fixed cost
-over twice as many runs in the whole-sweep ratio. Each of the three measurements was taken
-once or twice; now each is the best of ``REPS`` = 2 alike, so that the speed-up is not a
-best-of-two over a single sample.
+over twice as many runs in the whole-sweep ratio. The two-worker sweep was measured once
+against the best of two one-worker sweeps, which biased the speed-up down; now each of the
+three measurements is the best of ``REPS`` = 3 alike (three, not two: on a shared 2-core
+machine one disturbed repetition in two is common). The steady time per run is the best
+over the repetitions; the fixed cost is that of the sweep with the least wall time (its
+own steady time subtracted, so the two parts add up to that sweep's wall time; a
+disturbed repetition can make it come out negative, which then says the measurement is
+noise, not the engine).
 
 Memory per worker: the peak resident set of the pool's worker processes
 (``getrusage(RUSAGE_CHILDREN)``, the largest child), most of it pages shared with the parent
@@ -57,7 +62,7 @@ from cdprfollow.study.scenario import load_scenario
 from cdprfollow.study.sweep import run_sweep
 
 RUNS = 8
-REPS = 2
+REPS = 3
 TARGET_OVERHEAD = 1.15
 TARGET_SCALING = 1.8
 
@@ -158,7 +163,7 @@ def run() -> list[dict]:
     s_one, s_two = min(one, key=lambda s: s.wall), min(two, key=lambda s: s.wall)
     t_one, t_two = s_one.wall / RUNS, s_two.wall / RUNS
     steady_one, steady_two = min(s.steady for s in one), min(s.steady for s in two)
-    fixed_two = min(s.fixed for s in two)
+    fixed_two, steady_best = s_two.fixed, s_two.steady
     overhead = t_one / t_single
     scaling = steady_one / steady_two
     pss = max(s.pss_mb for s in two)
@@ -172,10 +177,10 @@ def run() -> list[dict]:
         {"name": "sweep, 2 workers against 1, steady state per run (ratio = speed-up)",
          "median_us": steady_two * 1e6, "ref_median_us": steady_one * 1e6, "ratio": scaling,
          "target": f"≥ {TARGET_SCALING:g}× one worker", "pass": scaling >= TARGET_SCALING},
-        {"name": f"sweep, 2 workers: fixed cost per sweep (ratio = in runs at the 2-worker "
-                 f"steady rate; information)",
-         "median_us": fixed_two * 1e6, "ref_median_us": steady_two * 1e6,
-         "ratio": fixed_two / steady_two, "target": "", "pass": None},
+        {"name": "sweep, 2 workers: fixed cost per sweep (ratio = in runs at the 2-worker "
+                 "steady rate; information)",
+         "median_us": fixed_two * 1e6, "ref_median_us": steady_best * 1e6,
+         "ratio": fixed_two / steady_best, "target": "", "pass": None},
         {"name": f"sweep, 2 workers against 1, whole sweep of {RUNS} runs, fixed cost "
                  f"included (ratio = speed-up; information)",
          "median_us": t_two * 1e6, "ref_median_us": t_one * 1e6, "ratio": t_one / t_two,
