@@ -44,12 +44,16 @@ between the processes that share them) and its private memory, the largest seen 
 sweep, which runs in it. As information, the CPU time per run of the two-worker sweep (its
 process and its workers) over an in-process run's: the engine's own cost, which a busy
 machine does not hide the way it hides the wall-clock speed-up; and the parent's own CPU
-time per run during it.
+time per run during it. Last, the cores the two-worker sweep got (its CPU time over its wall
+time) and the load average when the measurements began: two workers cannot run 1.8× as
+fast as one on less than 1.8 cores, so when that row is lower, the speed-up rows measure
+the machine's other work, not the engine.
 """
 
 from __future__ import annotations
 
 import multiprocessing
+import os
 import resource
 import tempfile
 import time
@@ -149,6 +153,7 @@ def _max_rss_mb(who: int) -> float:
 
 def run() -> list[dict]:
     seeds = list(range(RUNS))
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     _in_process(seeds[:1])                                           # warm up
     single: list[tuple[float, float]] = []
     one: list[_Sweep] = []
@@ -196,6 +201,10 @@ def run() -> list[dict]:
                  "run's (information)",
          "median_us": s_two.parent_cpu / RUNS * 1e6, "ref_median_us": c_single * 1e6,
          "ratio": s_two.parent_cpu / RUNS / c_single, "target": "", "pass": None},
+        {"name": f"sweep, 2 workers: cores it got, CPU over wall time (information; load "
+                 f"average {load:.1f} when the sweeps began)",
+         "median_us": None, "ref_median_us": None, "ratio": s_two.cpu / s_two.wall,
+         "target": "", "pass": None},
         {"name": f"sweep memory: a pool worker's peak RSS {rss_worker:.0f} MB{memory}; "
                  f"the one-worker (in-process) sweep's peak RSS {rss_self:.0f} MB", "pass": None},
     ]
