@@ -177,27 +177,29 @@ def test_progress_line_on_a_terminal_only(monkeypatch) -> None:
 
 def test_pool_workers_inherit_the_run_modules_and_use_one_blas_thread(tmp_path) -> None:
     """A forked worker finds the run's modules already imported (not a second of imports in
-    each worker's first run) and runs on one BLAS thread (no W × cores threads)."""
+    each worker's first run), the parent's objects frozen out of its garbage collections (no
+    copy of their pages) and runs on one BLAS thread (no W × cores threads)."""
     import subprocess
     import sys
     import textwrap
 
     code = textwrap.dedent(f"""
-        import json, sys
+        import gc, json, sys
         from threadpoolctl import threadpool_info
         import cdprfollow.study.sweep as sw
         assert "cdprfollow.study.experiment" not in sys.modules
         def probe(data):
             return {{"status": "ok", "error": "",
                     "preloaded": "cdprfollow.study.experiment" in sys.modules,
+                    "frozen": gc.get_freeze_count() > 0,
                     "blas": max(i["num_threads"] for i in threadpool_info()
                                 if i["user_api"] == "blas")}}
         sw.run_point = probe
         rows = []
         sw.run_sweep("acrobot", {{}}, [0, 1], {str(tmp_path / 'sw')!r}, workers=2,
                      on_row=lambda p, row: rows.append(row))
-        print(json.dumps([[r["preloaded"], r["blas"]] for r in rows]))
+        print(json.dumps([[r["preloaded"], r["frozen"], r["blas"]] for r in rows]))
     """)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=120, check=True).stdout
-    assert json.loads(out.strip().splitlines()[-1]) == [[True, 1], [True, 1]]
+    assert json.loads(out.strip().splitlines()[-1]) == [[True, True, 1], [True, True, 1]]

@@ -24,6 +24,7 @@ numerical failure, a non-feasible pose) is recorded as an ``error`` row and the 
 from __future__ import annotations
 
 import csv
+import gc
 import hashlib
 import io
 import itertools
@@ -438,7 +439,8 @@ def _run_local(jobs: list[tuple[Point, dict[str, Any]]], workers: int
     the pool at once: :meth:`multiprocessing.pool.Pool.terminate` stops the workers and its
     queues without waiting for them, and each worker also ends by itself when the sweep's
     process is gone (:func:`_watch_parent`, for a SIGKILL). The workers are forked after the
-    run's modules are imported here, and run on one BLAS thread each (:func:`_init_worker`).
+    run's modules are imported here, with the parent's objects frozen (:func:`gc.freeze`),
+    and run on one BLAS thread each (:func:`_init_worker`).
     """
     if workers <= 1 or len(jobs) <= 1:
         for point, data in jobs:
@@ -450,8 +452,15 @@ def _run_local(jobs: list[tuple[Point, dict[str, Any]]], workers: int
     # rather than once in each worker's first run
     import cdprfollow.study.experiment  # noqa: F401
 
-    pool = multiprocessing.Pool(processes=min(workers, len(jobs)), initializer=_init_worker,
-                                initargs=(os.getpid(),))
+    # the parent's objects out of the workers' garbage collections: a full collection in a
+    # worker would otherwise write to every one of them, copying their pages (≈ 20 MB more
+    # private memory per worker, and its page faults in the first run)
+    gc.freeze()
+    try:
+        pool = multiprocessing.Pool(processes=min(workers, len(jobs)),
+                                    initializer=_init_worker, initargs=(os.getpid(),))
+    finally:
+        gc.unfreeze()
     try:
         tasks = [(i, data) for i, (_, data) in enumerate(jobs)]
         for i, row in pool.imap_unordered(_indexed_run, tasks):
