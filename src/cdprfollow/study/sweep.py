@@ -24,6 +24,7 @@ numerical failure, a non-feasible pose) is recorded as an ``error`` row and the 
 from __future__ import annotations
 
 import csv
+import gc
 import hashlib
 import io
 import itertools
@@ -269,11 +270,13 @@ class _ResultsWriter:
         self.path = path
         self.lead = ["run_id", *grid_keys, "seed", "status", "error"]
         self.header, self.rows = _read_table(path)
+        self._ids = {r.get("run_id") for r in self.rows}  # a row's check is O(1), not O(rows)
 
     def write(self, row: dict[str, Any]) -> None:
         cells = {k: _cell(v) for k, v in row.items()}
-        known = self.header is not None and set(cells) <= set(self.header)
-        fresh = all(r.get("run_id") != cells["run_id"] for r in self.rows)
+        known = self.header is not None and cells.keys() <= set(self.header)
+        fresh = cells["run_id"] not in self._ids
+        self._ids.add(cells["run_id"])
         if known and fresh:
             assert self.header is not None
             self.rows.append(cells)
@@ -383,8 +386,23 @@ def _progress(total: int, initial: int, label: str) -> _Progress:
     return _Progress(total, initial, label, enabled=not quiet)
 
 
+WORKER_BLAS_THREADS = 1
+"""BLAS threads of each pool worker. A run works on tiny matrices (its loop already runs on
+one BLAS thread); W workers with one BLAS thread per core each would put W × cores threads
+on the machine's cores during a run's build and metrics."""
+
+
+def _init_worker(parent: int) -> None:
+    """Pool worker initializer: one BLAS thread (:data:`WORKER_BLAS_THREADS`), and
+    :func:`_watch_parent`."""
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=WORKER_BLAS_THREADS, user_api="blas")  # for the worker's life
+    _watch_parent(parent)
+
+
 def _watch_parent(parent: int, period: float = 0.5) -> None:
-    """Pool worker initializer: the worker obeys its parent, and ends when the parent is gone.
+    """The pool worker obeys its parent, and ends when the parent is gone.
 
     A worker is forked from a sweep that turns SIGINT/SIGTERM into ``RunInterrupted``; it
     takes back the default SIGTERM (so that the pool's ``terminate`` ends it at once, wherever
@@ -420,7 +438,9 @@ def _run_local(jobs: list[tuple[Point, dict[str, Any]]], workers: int
     An interrupted sweep (SIGINT/SIGTERM, or the caller closing this generator) terminates
     the pool at once: :meth:`multiprocessing.pool.Pool.terminate` stops the workers and its
     queues without waiting for them, and each worker also ends by itself when the sweep's
-    process is gone (:func:`_watch_parent`, for a SIGKILL).
+    process is gone (:func:`_watch_parent`, for a SIGKILL). The workers are forked after the
+    run's modules are imported here, with the parent's objects frozen (:func:`gc.freeze`),
+    and run on one BLAS thread each (:func:`_init_worker`).
     """
     if workers <= 1 or len(jobs) <= 1:
         for point, data in jobs:
@@ -428,8 +448,19 @@ def _run_local(jobs: list[tuple[Point, dict[str, Any]]], workers: int
         return
     import multiprocessing
 
-    pool = multiprocessing.Pool(processes=min(workers, len(jobs)), initializer=_watch_parent,
-                                initargs=(os.getpid(),))
+    # what a run imports (about a second of CPU): once here, shared by the forked workers,
+    # rather than once in each worker's first run
+    import cdprfollow.study.experiment  # noqa: F401
+
+    # the parent's objects out of the workers' garbage collections: a full collection in a
+    # worker would otherwise write to every one of them, copying their pages (≈ 20 MB more
+    # private memory per worker, and its page faults in the first run)
+    gc.freeze()
+    try:
+        pool = multiprocessing.Pool(processes=min(workers, len(jobs)),
+                                    initializer=_init_worker, initargs=(os.getpid(),))
+    finally:
+        gc.unfreeze()
     try:
         tasks = [(i, data) for i, (_, data) in enumerate(jobs)]
         for i, row in pool.imap_unordered(_indexed_run, tasks):
