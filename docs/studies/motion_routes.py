@@ -23,14 +23,19 @@ Usage (from the repository root)::
         --laws gpm,gpm-full,gpm-preview --cameras statistical,rendered --seeds 0-4
 
 prints one row per scene, camera and law: the median and the worst over the seeds.
-``--set KEY=VALUE`` applies a scenario override to every run; ``--csv FILE`` writes the
-per-run rows.
+``--set KEY=VALUE`` applies a scenario override to every run; ``--preview FIELD=VALUE``
+changes a :class:`~cdprfollow.control.preview.PreviewConfig` field of the preview laws in this
+process (``--preview adaptive_window=true``); ``--csv FILE`` writes the per-run rows. The
+column ``metric_tilt_deg`` is ``metrics.json``'s ``motion.tilt.off_creases.rms_deg`` (the tilt
+against the true normal under the platform's origin, ``study/metrics.py``).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
+import json
 import sys
 import warnings
 from collections.abc import Sequence
@@ -38,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from cdprfollow.control import preview
 from cdprfollow.control.tasks import estimate_plane
 from cdprfollow.errors import ModelError
 from cdprfollow.sim.record import PHASES
@@ -137,6 +143,8 @@ def measure(scene: str, law: str, camera: str, seed: int,
     row["max_transient_mm"] = r.metrics.get("max_transient_mm")
     row["metric_reconv_s"] = r.metrics.get("reconvergence_time_s")
     row["final_mm"] = r.metrics.get("final_distance_error_mm")
+    tilt = ((r.metrics.get("motion") or {}).get("tilt") or {}).get("off_creases") or {}
+    row["metric_tilt_deg"] = tilt.get("rms_deg")
     row["tension_min_n"] = r.metrics.get("tension_min_n")
     row["completed"] = r.metrics.get("completed")
     return row
@@ -150,7 +158,23 @@ def _seeds(text: str) -> list[int]:
 
 
 COLUMNS = ("mean_rms_mm", "mean_max_mm", "lead_max_mm", "reconv_s", "tilt_rms_deg",
-           "metric_reconv_s", "tension_min_n")
+           "metric_reconv_s", "metric_tilt_deg", "tension_min_n")
+
+
+def set_preview_defaults(fields: Sequence[str]) -> preview.PreviewConfig:
+    """Make ``PreviewConfig`` with ``fields`` (``NAME=VALUE``, VALUE JSON or a bare string) the preview model's default in
+    this process (the controller builds :class:`~cdprfollow.control.preview.PreviewModel`
+    with its default config); returns that config."""
+    kw = {}
+    for f in fields:
+        name, _, value = f.partition("=")
+        try:
+            kw[name.strip()] = json.loads(value)
+        except json.JSONDecodeError:  # a bare string: change_fit=hinge
+            kw[name.strip()] = value
+    cfg = dataclasses.replace(preview.PreviewConfig(), **kw)
+    preview.PreviewModel.__init__.__defaults__ = (cfg,)
+    return cfg
 
 
 def _cell(values: list[float], column: str) -> str:
@@ -171,8 +195,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--cameras", default="statistical")
     ap.add_argument("--seeds", default="0-4")
     ap.add_argument("--set", action="append", default=[], dest="overrides")
+    ap.add_argument("--preview", action="append", default=[], dest="preview")
     ap.add_argument("--csv", default=None)
     args = ap.parse_args(argv)
+    if args.preview:
+        print(f"preview: {set_preview_defaults(args.preview)}", flush=True)
     rows = []
     for scene in args.scenes.split(","):
         for camera in args.cameras.split(","):

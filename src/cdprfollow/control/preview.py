@@ -28,7 +28,14 @@ The same law builds Â (eq. 14) at the encoders' pose instead of the camera's
 the true null space of T1 and leaks into the distances (docs/studies.md, "Following while
 moving: routes").
 
-Pure functions (:func:`local_slope`, :func:`feedforward_rates`) carry the mathematics;
+The leading beam has no preview but its own newest readings. With ``adaptive_window`` its
+slope is fitted with the short window ``change_window`` only where its newest readings leave
+the long window's line by more than their noise (:func:`slope_change`: a slope that jumps at a
+crease, not one that drifts on a curve), until the footprint is ``change_hold`` long windows
+past the last such reading, that is until the long window has filled on the new slope.
+
+Pure functions (:func:`local_slope`, :func:`slope_change`, :func:`feedforward_rates`) carry
+the mathematics;
 :class:`PreviewModel` holds the map and is what the controller calls, once per tick.
 """
 
@@ -70,6 +77,23 @@ class PreviewConfig:
         leading_window: ``window`` (m) of the fit under the leading beam; None: ``window``
             (docs/studies.md measures 2.5–5 mm: a lower peak at the crease, a larger tilt
             deviation on a curved surface).
+        adaptive_window: fit the leading beam with ``change_window`` only while a change of
+            its slope is detected (:func:`slope_change`) and held (``change_hold``); the long
+            window (``leading_window``, else ``window``) otherwise.
+        change_window: the short window σ (m) of ``adaptive_window``.
+        change_fit: what the leading beam's slope is while a change is held: ``"short"``, a
+            line with ``change_window``; ``"hinge"``, a line with the long window that bends
+            at the detected change point (its slope after the bend; ``change_window`` until
+            a reading lies past the bend).
+        change_readings: m, how many of the leading beam's newest readings must each leave
+            the long window's line (fitted on its older readings) on the same side.
+        change_sigmas: k, by how many of their standard deviations (from ``reading_std`` and
+            the fit's own uncertainty); with m = 2, k = 3 a Gaussian false alarm has a
+            probability of about 4e-6 per test.
+        reading_std: σ (m) of one distance reading the detector assumes: the sensors'
+            resolution, 0.2 mm (paper §II-A.1); the calibration offset cancels in the fit.
+        change_hold: the short window is kept until the footprint is this many long windows
+            along the path past the last reading that detected a change.
     """
 
     window: float = 0.008
@@ -83,12 +107,20 @@ class PreviewConfig:
     encoder_jacobian: bool = True
     leading_degree: int | None = None
     leading_window: float | None = None
+    adaptive_window: bool = False
+    change_window: float = 0.0025
+    change_fit: str = "short"
+    change_readings: int = 2
+    change_sigmas: float = 3.0
+    reading_std: float = 0.2e-3
+    change_hold: float = 2.0
 
     def __post_init__(self) -> None:
-        for name in ("window", "reach", "across", "min_spread"):
+        for name in ("window", "reach", "across", "min_spread", "change_window",
+                     "change_sigmas", "reading_std", "change_hold"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0.0):
-                raise ModelError(f"PreviewConfig.{name}: expected a finite number > 0 (m), "
+                raise ModelError(f"PreviewConfig.{name}: expected a finite number > 0, "
                                  f"got {v!r}")
         lw = self.leading_window
         if lw is not None and not (isinstance(lw, (int, float)) and math.isfinite(lw)
@@ -101,20 +133,29 @@ class PreviewConfig:
         if self.degree not in (1, 2) or not math.isfinite(self.lookahead):
             raise ModelError(f"PreviewConfig.degree: expected 1 or 2 (with a finite "
                              f"lookahead, m), got {self.degree!r}, {self.lookahead!r}")
+        if self.change_fit not in ("short", "hinge"):
+            raise ModelError(f"PreviewConfig.change_fit: expected 'short' or 'hinge', got "
+                             f"{self.change_fit!r}")
+        if not (isinstance(self.change_readings, int) and self.change_readings >= 1):
+            raise ModelError(f"PreviewConfig.change_readings: expected an integer >= 1, got "
+                             f"{self.change_readings!r}")
         if not (isinstance(self.capacity, int) and self.capacity >= 8):
             raise ModelError(f"PreviewConfig.capacity: expected an integer >= 8, got "
                              f"{self.capacity!r}")
 
 
 def local_slope(points: Array, sources: Array, center: Array, direction: Array,
-                config: PreviewConfig = PreviewConfig()) -> float | None:
+                config: PreviewConfig = PreviewConfig(),
+                hinge: float | None = None) -> float | None:
     """The surface's slope dh/du at ``center`` along ``direction``, from map points.
 
     Weighted least squares of ``z = a_j + g u`` (``config.degree`` 2: ``+ c u²``, the
     slope then taken at ``u = config.lookahead``) over the points within ``config.reach``
     along and ``config.across`` across the path, u = (p − center)_xy·d, weights
     exp(−u²/2σ²), σ = ``config.window``; one intercept a_j per source j (a sensor's
-    calibration offset shifts all its heights alike), g common.
+    calibration offset shifts all its heights alike), g common. With ``hinge`` (degree 1),
+    ``+ Δg max(0, u − hinge)``: a line that bends at u = hinge (a detected slope change),
+    whose slope g + Δg after the bend is returned.
 
     Args:
         points: surface points in F_e (m), (k, 3).
@@ -122,11 +163,12 @@ def local_slope(points: Array, sources: Array, center: Array, direction: Array,
         center: where the slope is wanted (m), (3,) (only x, y are used).
         direction: the path's horizontal unit direction, (2,).
         config: the fit's window.
+        hinge: u (m) of the bend, ≤ 0 (behind ``center``); None: no bend.
 
     Returns:
         g (m/m), or None when the points within reach do not determine it (fewer than
         three, spread over less than ``config.min_spread`` along the path, or a rank-deficient
-        fit).
+        fit: with ``hinge``, no point after the bend).
     """
     if points.shape[0] < 3:
         return None
@@ -143,6 +185,8 @@ def local_slope(points: Array, sources: Array, center: Array, direction: Array,
     # one intercept per source: centre the columns and z per source (weighted), then solve
     # the weighted least squares of the common slope (and curvature) terms
     cols = [u] if config.degree == 1 else [u, u * u]
+    if hinge is not None and config.degree == 1:
+        cols.append(np.maximum(u - hinge, 0.0))
     design = np.column_stack(cols)
     zc = z.copy()
     for j in np.unique(src):
@@ -157,8 +201,56 @@ def local_slope(points: Array, sources: Array, center: Array, direction: Array,
     if rank < design.shape[1]:
         return None
     if config.degree == 1:
-        return float(coef[0])
+        return float(coef[0] + (coef[1] if len(cols) == 2 else 0.0))
     return float(coef[0] + 2.0 * coef[1] * config.lookahead)
+
+
+def slope_change(u: Array, z: Array, window: float, reading_std: float, readings: int = 2,
+                 min_spread: float = 0.004) -> float | None:
+    """How far one sensor's newest readings leave the line of its older ones, in σ.
+
+    A weighted line ``z = a + g u`` (weights exp(−u²/2σ²), σ = ``window``) is fitted to all
+    but the newest m = ``readings`` points and predicts them; each residual r_j is divided by
+    its standard deviation ``reading_std · √(1 + ‖ℓ_j‖²)``, ℓ_j the fit's linear weights of
+    the prediction at u_j (the reading's own noise plus the line's). The result is the
+    standardised residual of smallest magnitude when all m share a sign, else 0: a value
+    beyond ±k means each of the m newest readings is more than k σ off on the same side — a
+    slope that has jumped (a crease), not one that drifts (a curve bends the line by far less
+    than a reading's noise over the fit's window), nor a single outlier.
+
+    Args:
+        u: along-path coordinates (m), (k,), oldest first; the window is centred at u = 0.
+        z: heights (m), (k,), one sensor's (one calibration offset).
+        window: σ (m) of the line's weights.
+        reading_std: σ (m) of one reading.
+        readings: m.
+        min_spread: the older points must spread over at least this along the path (m).
+
+    Returns:
+        the signed statistic, or None when the older points do not determine a line (fewer
+        than three, or spread over less than ``min_spread``).
+    """
+    u = np.asarray(u, dtype=float)
+    z = np.asarray(z, dtype=float)
+    m = int(readings)
+    if u.shape[0] < m + 3:
+        return None
+    uo, zo, un, zn = u[:-m], z[:-m], u[-m:], z[-m:]
+    if float(np.ptp(uo)) < min_spread:
+        return None
+    w = np.exp(-0.5 * (uo / window) ** 2)
+    x = np.column_stack((np.ones_like(uo), uo))
+    normal = x.T @ (w[:, None] * x)
+    if np.linalg.matrix_rank(normal) < 2:
+        return None
+    xn = np.column_stack((np.ones_like(un), un))
+    lin = (w[:, None] * x) @ np.linalg.solve(normal, xn.T)      # (k − m, m): ℓ_j columns
+    resid = zn - zo @ lin
+    std = reading_std * np.sqrt(1.0 + np.sum(lin * lin, axis=0))
+    zs = resid / std
+    if not (np.all(zs > 0.0) or np.all(zs < 0.0)):
+        return 0.0
+    return float(zs[np.argmin(np.abs(zs))])
 
 
 def feedforward_rates(slopes: Array, speed: float, platform_slope: float) -> Array:
@@ -219,6 +311,11 @@ class PreviewModel:
         self.rates = np.zeros(n)
         """The last feed-forward ė1* (m/s)."""
         self._reference: tuple[float, float] | None = None
+        self._change: tuple[int, Array] | None = None
+        """(leading beam, x, y in F_e of the detected slope change: midway between the last
+        reading on the old slope and the first on the new one)."""
+        self.adapting = False
+        """Whether the last :meth:`slopes` fitted the leading beam with ``change_window``."""
 
     def encoder_pose(self, lengths: Array, tensions: Array | None, guess: Array) -> Array:
         """ᵉT_p of the winch lengths, stretched by the measured tensions (l = L0 (1 + t/EA))."""
@@ -281,12 +378,45 @@ class PreviewModel:
         lead_cfg = dataclasses.replace(
             cfg, degree=cfg.degree if cfg.leading_degree is None else cfg.leading_degree,
             window=cfg.window if cfg.leading_window is None else cfg.leading_window)
+        self.adapting = cfg.adaptive_window and self._slope_changed(lead, feet[lead],
+                                                                    direction, lead_cfg.window)
+        hinge: float | None = None
+        if self.adapting and cfg.change_fit == "hinge" and self._change is not None:
+            hinge = float((self._change[1] - feet[lead, :2]) @ direction)
         for i, f in enumerate(feet):
-            g = local_slope(self.points, self.sources, f, direction,
-                            lead_cfg if i == lead else cfg)
+            g = None
+            if i == lead and hinge is not None:
+                g = local_slope(self.points, self.sources, f, direction, lead_cfg, hinge)
+            if g is None:
+                g = local_slope(self.points, self.sources, f, direction,
+                                (dataclasses.replace(lead_cfg, window=cfg.change_window)
+                                 if self.adapting else lead_cfg) if i == lead else cfg)
             if g is not None:
                 out[i] = g
         return out
+
+    def _slope_changed(self, lead: int, foot: Array, direction: Array, window: float) -> bool:
+        """Whether the leading beam's slope has changed: the footprint is less than
+        ``change_hold`` long windows past a change detected earlier, or :func:`slope_change`
+        on its own readings within ``reach`` of its footprint, against the long ``window``,
+        detects one now."""
+        cfg = self.config
+        if self._change is not None:
+            past = float((foot[:2] - self._change[1]) @ direction)
+            if self._change[0] == lead and past < cfg.change_hold * window:
+                return True
+            self._change = None
+        k = np.flatnonzero(self.sources == lead)
+        u = (self.points[k, :2] - foot[:2]) @ direction
+        near = np.flatnonzero(np.abs(u) <= cfg.reach)
+        m = cfg.change_readings
+        stat = slope_change(u[near], self.points[k[near], 2], window, cfg.reading_std, m,
+                            cfg.min_spread)
+        if stat is None or not abs(stat) > cfg.change_sigmas:
+            return False
+        before, after = self.points[k[near[-m - 1]], :2], self.points[k[near[-m]], :2]
+        self._change = (lead, 0.5 * (before + after))
+        return True
 
     def feedforward(self, distances: Array, velocity: Array) -> Array:
         """ė1* (m/s), (n,), for the planned velocity v* (m/s, F_w ≈ F_e).
