@@ -83,6 +83,12 @@ def test_config_refuses_bad_values() -> None:
         PreviewConfig(leading_window=-0.001)
     with pytest.raises(ModelError, match="leading_degree"):
         PreviewConfig(leading_degree=3)
+    with pytest.raises(ModelError, match="change_fit"):
+        PreviewConfig(change_fit="cusp")
+    with pytest.raises(ModelError, match="change_readings"):
+        PreviewConfig(change_readings=0)
+    with pytest.raises(ModelError, match="reading_std"):
+        PreviewConfig(reading_std=0.0)
 
 
 def test_the_leading_beam_gets_its_own_window(monkeypatch) -> None:
@@ -207,3 +213,110 @@ def test_local_parabola_gives_the_slope_ahead() -> None:
     cfg = PreviewConfig(degree=2, lookahead=0.005)
     got = local_slope(np.vstack(pts), np.concatenate(src), np.zeros(3), np.array([0.0, 1.0]), cfg)
     assert got == pytest.approx(0.3 + 2 * 4.0 * 0.005, abs=1e-9)
+
+
+# -- the leading beam's slope-change detector (adaptive window) ----------------------------------
+
+SPACING = 0.0032
+"""One reading every 3.2 mm along the path (0.04 m/s, 12.5 Hz)."""
+SIGMA = 0.2e-3
+"""The readings' σ (m), PreviewConfig.reading_std."""
+
+
+def _detector_stats(height, n: int, rng: np.random.Generator, cfg: PreviewConfig) -> list:
+    """slope_change on readings z = height(u) + N(0, σ²) taken every SPACING, once per new
+    reading as the model runs it: the points within reach behind the newest, u relative to it."""
+    u_all = SPACING * np.arange(n)
+    z_all = height(u_all) + rng.normal(0.0, SIGMA, n)
+    out = []
+    for k in range(n):
+        u = u_all[:k + 1] - u_all[k]
+        near = np.abs(u) <= cfg.reach
+        out.append(preview.slope_change(u[near], z_all[:k + 1][near], cfg.window, SIGMA,
+                                        cfg.change_readings, cfg.min_spread))
+    return out
+
+
+def test_slope_change_detects_a_25_degree_crease_within_four_readings() -> None:
+    """A flat surface that bends up 25° at u = 0.04 m, half-way between two readings: on
+    every one of 200 noisy traverses the detector passes ±k within the first four readings
+    past the bend (m = 2: on the second or the third, 1.6 mm past the bend the first reading
+    is only ≈ 2.7 of its σ off), and in fewer than 1 % of the tests before it."""
+    cfg = PreviewConfig()
+    g, rng = np.tan(np.radians(25.0)), np.random.default_rng(7)
+    bend = 12.5 * SPACING
+    first = 13                                           # the first reading past the bend
+    early = tests = 0
+    for _ in range(200):
+        stats = _detector_stats(lambda u: g * np.maximum(u - bend, 0.0), first + 4, rng, cfg)
+        fired = [k for k, s in enumerate(stats) if s is not None and abs(s) > cfg.change_sigmas]
+        assert any(first <= k < first + 4 for k in fired)
+        early += sum(k < first for k in fired)
+        tests += sum(s is not None for s in stats[:first])
+    assert early / tests < 0.01
+
+
+@pytest.mark.parametrize("radius", [0.9, 0.5])
+def test_slope_change_is_quiet_on_a_noisy_curve(radius: float) -> None:
+    """A convex arc of radius 0.9 m (the cylinder, the fuselage panel) and 0.5 m, read with
+    σ = 0.2 mm: a false alarm in fewer than 0.1 % of the 5760 tests (fixed seed: 1 and 4;
+    Gaussian noise alone gives ≈ 4e-6 at m = 2, k = 3; the curvature bends the long window's
+    line away from the newest readings by ≈ 0.05 mm at 0.9 m, ≈ 0.1 mm at 0.5 m; at 0.3 m the
+    rate reaches 0.12 %)."""
+    cfg = PreviewConfig()
+    rng = np.random.default_rng(3)
+    alarms = tests = 0
+    for _ in range(60):
+        stats = _detector_stats(lambda u: np.sqrt(radius ** 2 - (u - 0.15) ** 2) - radius,
+                                100, rng, cfg)
+        s = np.array([x for x in stats if x is not None])
+        tests += s.size
+        alarms += int(np.count_nonzero(np.abs(s) > cfg.change_sigmas))
+    assert tests > 5000
+    assert alarms / tests < 1e-3
+
+
+def test_slope_change_ignores_a_single_outlier() -> None:
+    """Two newest readings 10 σ and 6 σ off on opposite sides (outliers, not a slope): no
+    alarm, the two do not leave the line on the same side."""
+    u = SPACING * np.arange(-9, 1)
+    z = np.zeros(u.size)
+    z[-2], z[-1] = 10 * SIGMA, -6 * SIGMA
+    assert preview.slope_change(u, z, 0.008, SIGMA, 2) == 0.0
+    z[-1] = 0.0
+    z[-1] = 10 * SIGMA                      # both: a step, detected
+    assert preview.slope_change(u, z, 0.008, SIGMA, 2) > 3.0
+    assert preview.slope_change(u[-4:], z[-4:], 0.008, SIGMA, 2) is None   # too few older
+
+
+def test_the_model_switches_the_leading_beam_to_the_short_window_at_a_crease() -> None:
+    """A level platform along +y_w over a floor that bends up 25° at y = 0.52: the leading
+    beam (sensor 1) is fitted with ``change_window`` from the crease on, for ``change_hold``
+    long windows, and with the long window before and after; with ``adaptive_window`` off,
+    never."""
+    from cdprfollow.model.robots import acrobot
+    robot = acrobot()
+    layout = np.array([[0.0, -0.07, 0.0], [0.0606, 0.035, 0.0], [-0.0606, 0.035, 0.0]])
+    g, crease = np.tan(np.radians(25.0)), 0.52
+    rng = np.random.default_rng(0)
+    for adaptive in (True, False):
+        model = preview.PreviewModel(robot, layout, PreviewConfig(adaptive_window=adaptive))
+        on = []
+        for k in range(60):
+            t, y = 0.1 * k, 0.4 + 0.004 * k
+            pose = _level(y)
+            feet = pose[:3, 3] + layout @ pose[:3, :3].T
+            s = feet[:, 2] - g * np.maximum(feet[:, 1] - crease, 0.0) + rng.normal(0, SIGMA, 3)
+            model.observe(t, s, np.ones(3, dtype=bool), np.full(3, t),
+                          robot.inverse_kinematics(pose)[0], None, pose)
+            model.slopes(s, np.array([0.0, 1.0]))
+            on.append((float(feet[0, 1]), model.adapting))
+        switched = [yy for yy, a in on if a]
+        if not adaptive:
+            assert not switched
+            continue
+        # one reading per 4 mm tick: on the second or the third past the crease, then held
+        # while the footprint is less than 2 long windows (16 mm) past the change point
+        assert switched and crease < switched[0] <= crease + 3 * 0.004 + 1e-9
+        assert 3 <= len(switched) and switched[-1] - switched[0] <= 2.0 * 0.008 + 1e-9
+        assert not any(a for yy, a in on if yy < crease)

@@ -79,12 +79,14 @@ class PreviewConfig:
             deviation on a curved surface).
         adaptive_window: fit the leading beam with ``change_window`` only while a change of
             its slope is detected (:func:`slope_change`) and held (``change_hold``); the long
-            window (``leading_window``, else ``window``) otherwise.
+            window (``leading_window``, else ``window``) otherwise. On by default: a lower
+            peak at a crease, the same tilt on a curve (docs/studies.md, "Following while
+            moving: routes").
         change_window: the short window σ (m) of ``adaptive_window``.
         change_fit: what the leading beam's slope is while a change is held: ``"short"``, a
             line with ``change_window``; ``"hinge"``, a line with the long window that bends
             at the detected change point (its slope after the bend; ``change_window`` until
-            a reading lies past the bend).
+            two readings lie past the bend).
         change_readings: m, how many of the leading beam's newest readings must each leave
             the long window's line (fitted on its older readings) on the same side.
         change_sigmas: k, by how many of their standard deviations (from ``reading_std`` and
@@ -107,7 +109,7 @@ class PreviewConfig:
     encoder_jacobian: bool = True
     leading_degree: int | None = None
     leading_window: float | None = None
-    adaptive_window: bool = False
+    adaptive_window: bool = True
     change_window: float = 0.0025
     change_fit: str = "short"
     change_readings: int = 2
@@ -168,7 +170,7 @@ def local_slope(points: Array, sources: Array, center: Array, direction: Array,
     Returns:
         g (m/m), or None when the points within reach do not determine it (fewer than
         three, spread over less than ``config.min_spread`` along the path, or a rank-deficient
-        fit: with ``hinge``, no point after the bend).
+        fit; with ``hinge``, fewer than two points after the bend).
     """
     if points.shape[0] < 3:
         return None
@@ -186,6 +188,8 @@ def local_slope(points: Array, sources: Array, center: Array, direction: Array,
     # the weighted least squares of the common slope (and curvature) terms
     cols = [u] if config.degree == 1 else [u, u * u]
     if hinge is not None and config.degree == 1:
+        if int(np.count_nonzero(u > hinge)) < 2:  # one reading past the bend: its noise alone
+            return None
         cols.append(np.maximum(u - hinge, 0.0))
     design = np.column_stack(cols)
     zc = z.copy()
