@@ -240,8 +240,9 @@ def _detector_stats(height, n: int, rng: np.random.Generator, cfg: PreviewConfig
 def test_slope_change_detects_a_25_degree_crease_within_four_readings() -> None:
     """A flat surface that bends up 25° at u = 0.04 m, half-way between two readings: on
     every one of 200 noisy traverses the detector passes ±k within the first four readings
-    past the bend (m = 2: on the second or the third, 1.6 mm past the bend the first reading
-    is only ≈ 2.7 of its σ off), and in fewer than 1 % of the tests before it."""
+    past the bend (m = 2: mostly on the second or the third, seldom the fourth; 1.6 mm past
+    the bend the first reading is only ≈ 2.6 of its σ off), and in fewer than 1 % of the
+    tests before it."""
     cfg = PreviewConfig()
     g, rng = np.tan(np.radians(25.0)), np.random.default_rng(7)
     bend = 12.5 * SPACING
