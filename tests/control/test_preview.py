@@ -237,21 +237,21 @@ def _detector_stats(height, n: int, rng: np.random.Generator, cfg: PreviewConfig
     return out
 
 
-def test_slope_change_detects_a_25_degree_crease_within_four_readings() -> None:
+def test_slope_change_detects_a_25_degree_crease_within_three_readings() -> None:
     """A flat surface that bends up 25° at u = 0.04 m, half-way between two readings: on
-    every one of 200 noisy traverses the detector passes ±k within the first four readings
-    past the bend (m = 2: mostly on the second or the third, seldom the fourth; 1.6 mm past
-    the bend the first reading is only ≈ 2.6 of its σ off), and in fewer than 1 % of the
-    tests before it."""
+    every one of 200 noisy traverses the detector passes ±k within the first three readings
+    past the bend (m = 2, k = 4: on the second, 168 of 200, else on the third; 1.6 mm past
+    the bend the first reading alone is only ≈ 2.6 of its σ off), and in fewer than 1 % of
+    the tests before it (none with this seed)."""
     cfg = PreviewConfig()
     g, rng = np.tan(np.radians(25.0)), np.random.default_rng(7)
     bend = 12.5 * SPACING
     first = 13                                           # the first reading past the bend
     early = tests = 0
     for _ in range(200):
-        stats = _detector_stats(lambda u: g * np.maximum(u - bend, 0.0), first + 4, rng, cfg)
+        stats = _detector_stats(lambda u: g * np.maximum(u - bend, 0.0), first + 3, rng, cfg)
         fired = [k for k, s in enumerate(stats) if s is not None and abs(s) > cfg.change_sigmas]
-        assert any(first <= k < first + 4 for k in fired)
+        assert any(first <= k < first + 3 for k in fired)
         early += sum(k < first for k in fired)
         tests += sum(s is not None for s in stats[:first])
     assert early / tests < 0.01
@@ -260,10 +260,9 @@ def test_slope_change_detects_a_25_degree_crease_within_four_readings() -> None:
 @pytest.mark.parametrize("radius", [0.9, 0.5])
 def test_slope_change_is_quiet_on_a_noisy_curve(radius: float) -> None:
     """A convex arc of radius 0.9 m (the cylinder, the fuselage panel) and 0.5 m, read with
-    σ = 0.2 mm: a false alarm in fewer than 0.1 % of the 5760 tests (fixed seed: 1 and 4;
-    Gaussian noise alone gives ≈ 4e-6 at m = 2, k = 3; the curvature bends the long window's
-    line away from the newest readings by ≈ 0.05 mm at 0.9 m, ≈ 0.1 mm at 0.5 m; at 0.3 m the
-    rate reaches 0.12 %)."""
+    σ = 0.2 mm: a false alarm in fewer than 0.1 % of the 5760 tests (none with this seed;
+    the curvature bends the long window's line away from the newest readings by ≈ 0.05 mm
+    at 0.9 m, ≈ 0.1 mm at 0.5 m; the rate is 0.09 % at 0.3 m and 1.5 % at 0.2 m)."""
     cfg = PreviewConfig()
     rng = np.random.default_rng(3)
     alarms = tests = 0
@@ -286,7 +285,7 @@ def test_slope_change_ignores_a_single_outlier() -> None:
     assert preview.slope_change(u, z, 0.008, SIGMA, 2) == 0.0
     z[-1] = 0.0
     z[-1] = 10 * SIGMA                      # both: a step, detected
-    assert preview.slope_change(u, z, 0.008, SIGMA, 2) > 3.0
+    assert preview.slope_change(u, z, 0.008, SIGMA, 2) > 4.0
     assert preview.slope_change(u[-4:], z[-4:], 0.008, SIGMA, 2) is None   # too few older
 
 

@@ -32,7 +32,7 @@ The leading beam has no preview but its own newest readings. With ``adaptive_win
 slope is fitted with the short window ``change_window`` only where its newest readings leave
 the long window's line by more than their noise (:func:`slope_change`: a slope that jumps at a
 crease, not one that drifts on a curve), until the footprint is ``change_hold`` long windows
-past the last such reading, that is until the long window has filled on the new slope.
+past the detected change point, that is until the long window has filled on the new slope.
 
 Pure functions (:func:`local_slope`, :func:`slope_change`, :func:`feedforward_rates`) carry
 the mathematics;
@@ -87,15 +87,15 @@ class PreviewConfig:
             line with ``change_window``; ``"hinge"``, a line with the long window that bends
             at the detected change point (its slope after the bend; ``change_window`` until
             two readings lie past the bend).
-        change_readings: m, how many of the leading beam's newest readings must each leave
-            the long window's line (fitted on its older readings) on the same side.
-        change_sigmas: k, by how many of their standard deviations (from ``reading_std`` and
-            the fit's own uncertainty); with m = 2, k = 3 a Gaussian false alarm has a
-            probability of about 4e-6 per test.
+        change_readings: m, how many of the leading beam's newest readings must leave the
+            long window's line (fitted on its older readings) together, on the same side.
+        change_sigmas: k, by how many standard deviations of their sum (from
+            ``reading_std`` and the fit's own uncertainty): a Gaussian false alarm has a
+            probability below 2 Q(k), 6e-5 at k = 4 (docs/studies.md measures 3, 4 and 4.5).
         reading_std: σ (m) of one distance reading the detector assumes: the sensors'
             resolution, 0.2 mm (paper §II-A.1); the calibration offset cancels in the fit.
         change_hold: the short window is kept until the footprint is this many long windows
-            along the path past the last reading that detected a change.
+            along the path past the detected change point.
     """
 
     window: float = 0.008
@@ -113,7 +113,7 @@ class PreviewConfig:
     change_window: float = 0.0025
     change_fit: str = "short"
     change_readings: int = 2
-    change_sigmas: float = 3.0
+    change_sigmas: float = 4.0
     reading_std: float = 0.2e-3
     change_hold: float = 2.0
 
@@ -214,13 +214,14 @@ def slope_change(u: Array, z: Array, window: float, reading_std: float, readings
     """How far one sensor's newest readings leave the line of its older ones, in σ.
 
     A weighted line ``z = a + g u`` (weights exp(−u²/2σ²), σ = ``window``) is fitted to all
-    but the newest m = ``readings`` points and predicts them; each residual r_j is divided by
-    its standard deviation ``reading_std · √(1 + ‖ℓ_j‖²)``, ℓ_j the fit's linear weights of
-    the prediction at u_j (the reading's own noise plus the line's). The result is the
-    standardised residual of smallest magnitude when all m share a sign, else 0: a value
-    beyond ±k means each of the m newest readings is more than k σ off on the same side — a
-    slope that has jumped (a crease), not one that drifts (a curve bends the line by far less
-    than a reading's noise over the fit's window), nor a single outlier.
+    but the newest m = ``readings`` points and predicts them, ``ℓ_jᵀ z_old`` at u_j (ℓ_j the
+    fit's linear weights). The statistic is the sum of the m residuals r_j divided by its
+    standard deviation, ``reading_std · √(m + ‖Σ_j ℓ_j‖²)`` (the readings' own noise plus the
+    line's), when all m residuals share a sign, else 0. Beyond ±k: the newest readings have
+    left the line together, on one side, by more than k of their σ — a slope that has jumped
+    (a crease), not one that drifts (a curve bends the line by a fraction of a reading's noise
+    over the fit's window), nor two outliers of opposite signs (a high reading tilts the next
+    fit's line up at its front, so that consecutive residuals alternate).
 
     Args:
         u: along-path coordinates (m), (k,), oldest first; the window is centred at u = 0.
@@ -250,11 +251,10 @@ def slope_change(u: Array, z: Array, window: float, reading_std: float, readings
     xn = np.column_stack((np.ones_like(un), un))
     lin = (w[:, None] * x) @ np.linalg.solve(normal, xn.T)      # (k − m, m): ℓ_j columns
     resid = zn - zo @ lin
-    std = reading_std * np.sqrt(1.0 + np.sum(lin * lin, axis=0))
-    zs = resid / std
-    if not (np.all(zs > 0.0) or np.all(zs < 0.0)):
+    if not (np.all(resid > 0.0) or np.all(resid < 0.0)):
         return 0.0
-    return float(zs[np.argmin(np.abs(zs))])
+    total = lin.sum(axis=1)
+    return float(resid.sum() / (reading_std * np.sqrt(m + total @ total)))
 
 
 def feedforward_rates(slopes: Array, speed: float, platform_slope: float) -> Array:
