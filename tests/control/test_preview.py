@@ -320,3 +320,16 @@ def test_the_model_switches_the_leading_beam_to_the_short_window_at_a_crease() -
         assert switched and crease < switched[0] <= crease + 3 * 0.004 + 1e-9
         assert 3 <= len(switched) and switched[-1] - switched[0] <= 2.0 * 0.008 + 1e-9
         assert not any(a for yy, a in on if yy < crease)
+
+
+def test_local_slope_with_a_hinge_gives_the_slope_after_the_bend() -> None:
+    """z = a_j + g u + Δg max(0, u − h): the slope after the bend, g + Δg, exactly, whatever
+    the sources' offsets; None while fewer than two points lie past the bend."""
+    u = np.linspace(-0.03, 0.0, 12)
+    h = -0.004
+    pts = np.column_stack((np.zeros(12), u, 0.002 + 0.05 * u + 0.4 * np.maximum(u - h, 0.0)))
+    got = local_slope(pts, np.zeros(12, dtype=int), np.zeros(3), np.array([0.0, 1.0]),
+                      PreviewConfig(), hinge=h)
+    assert got == pytest.approx(0.45, abs=1e-9)
+    assert local_slope(pts, np.zeros(12, dtype=int), np.zeros(3), np.array([0.0, 1.0]),
+                       PreviewConfig(), hinge=-0.001) is None

@@ -319,7 +319,8 @@ class PreviewModel:
         """(leading beam, x, y in F_e of the detected slope change: midway between the last
         reading on the old slope and the first on the new one)."""
         self.adapting = False
-        """Whether the last :meth:`slopes` fitted the leading beam with ``change_window``."""
+        """Whether the last :meth:`slopes` took the leading beam's slope as changed (fitted
+        with ``change_window``, or with the bent line of ``change_fit = "hinge"``)."""
 
     def encoder_pose(self, lengths: Array, tensions: Array | None, guess: Array) -> Array:
         """ᵉT_p of the winch lengths, stretched by the measured tensions (l = L0 (1 + t/EA))."""
@@ -372,7 +373,8 @@ class PreviewModel:
         """g_i under each beam's current footprint (NaN where unknown); the leading beam's (its
         footprint farthest along ``direction``) with ``leading_degree`` and
         ``leading_window``: no other beam has read what it meets, its own newest readings
-        are all the preview it has."""
+        are all the preview it has; with ``adaptive_window``, with ``change_window`` (or
+        ``change_fit``) while its slope is taken as changed (:meth:`_slope_changed`)."""
         assert self.pose is not None
         r, p = self.pose[:3, :3], self.pose[:3, 3]
         feet = p + self.sensor_positions @ r.T + np.nan_to_num(distances)[:, None] * r[:, 2]
