@@ -276,7 +276,7 @@ def test_slope_change_is_quiet_on_a_noisy_curve(radius: float) -> None:
     assert alarms / tests < 1e-3
 
 
-def test_slope_change_ignores_a_single_outlier() -> None:
+def test_slope_change_ignores_two_readings_on_opposite_sides() -> None:
     """Two newest readings 10 σ and 6 σ off on opposite sides (outliers, not a slope): no
     alarm, the two do not leave the line on the same side."""
     u = SPACING * np.arange(-9, 1)
