@@ -39,7 +39,7 @@ See docs/faults.md.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable, Literal, Mapping
 
 import numpy as np
@@ -55,7 +55,7 @@ from cdprfollow.control.limits import limit_step, saturate
 from cdprfollow.control.monitoring import DistanceMonitor, FaultEvent, HeldInput, MonitorConfig
 from cdprfollow.control.preflight import (PreflightResult, check_line, check_orientations,
                                           check_path, combine)
-from cdprfollow.control.preview import PreviewModel, encoder_estimate
+from cdprfollow.control.preview import PreviewConfig, PreviewModel, encoder_estimate
 from cdprfollow.control.tasks import CentroidDistanceTask, DistanceTask, PoseTask, TaskValue
 from cdprfollow.control.tension import TensionTask
 from cdprfollow.control.trajectory import (PathSpec, PathTrajectory, StraightLineTrajectory,
@@ -137,6 +137,9 @@ class ControllerConfig:
             is refused (phase ``"fault"``): a tag off-camera or a sensor that never answers must
             not leave the robot holding silently for the whole run.
         ivw_distance_std: σ_d (m) of one distance reading, for the ``ivw`` weights (eq. 10).
+        distance_std: σ (m) of one distance reading as the controller assumes it (the
+            sensors' specification), for the slope-change detector of ``gpm-preview``
+            (:func:`cdprfollow.control.preview.slope_change`): its thresholds are in these σ.
         ivw_camera_position_std: σ_v (m) of the camera's position, for the ``ivw`` weights.
         ivw_camera_rotation_std: σ_rot (rad) of each camera tilt, for the ``ivw`` weights.
         path: the inspection path (:class:`~cdprfollow.control.trajectory.PathSpec`): the
@@ -182,14 +185,15 @@ class ControllerConfig:
     ivw_camera_rotation_std: float = baselines.SIGMA_CAMERA_ROTATION
     path: PathSpec = field(default_factory=PathSpec)
     guard: GuardConfig = field(default_factory=GuardConfig)
+    distance_std: float = 0.2e-3
 
     def __post_init__(self) -> None:
         require_finite_fields(self, (
             "desired_distance", "lambda1", "gain_ratio", "rtol", "max_cable_velocity",
             "max_cable_acceleration", "period", "v_max", "a_max", "waypoint_period",
             "tension_gain", "preflight_spacing", "start_tolerance", "start_timeout",
-            "max_wait", "ivw_distance_std", "ivw_camera_position_std", "ivw_camera_rotation_std"),
-            positive=True)
+            "max_wait", "ivw_distance_std", "ivw_camera_position_std", "ivw_camera_rotation_std",
+            "distance_std"), positive=True)
         require_finite_fields(self, ("preflight_position_margin", "tension_margin",
                                      "slack_tension", "tension_watch",
                                      "preflight_rotation_margin_deg"), positive=False)
@@ -317,9 +321,13 @@ class SurfaceFollowingController:
         self.pose_task = PoseTask(feedforward_gain=lambda2 if cfg.feedforward else None)
         """T2, eq. (17), (19), with the waypoint-velocity feed-forward."""
         keep = getattr(self, "preview", None)
+        preview_cfg = replace(keep.config if keep is not None else PreviewConfig(),
+                                          reading_std=cfg.distance_std)
+        if keep is not None:
+            keep.config = preview_cfg
         self.preview: PreviewModel | None = (
-            (keep or PreviewModel(self.robot, self.sensor_positions)) if self.law.preview
-            else None)
+            (keep or PreviewModel(self.robot, self.sensor_positions, preview_cfg))
+            if self.law.preview else None)
         """The surface map and the feed-forward of ė1 of a preview law, or None."""
         watch = self.robot.tension_min + cfg.tension_margin + cfg.tension_watch
         if not cfg.tension_task:

@@ -167,6 +167,7 @@ def controller_config(s: Scenario) -> ControllerConfig:
         slack_tension=s.safety.slack_tension, start_tolerance=s.safety.start_tolerance,
         start_timeout=s.safety.start_timeout, max_wait=s.safety.max_wait,
         ivw_camera_rotation_std=ivw_camera_rotation_std(),
+        distance_std=s.sensors.noise_std,
         path=path_spec(s),
         guard=GuardConfig(min_standoff=s.safety.min_standoff,
                           max_tilt_deg=s.safety.max_tilt_deg),
