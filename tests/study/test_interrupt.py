@@ -244,3 +244,27 @@ def test_a_run_writes_its_temporaries_in_staging(tmp_path: Path, monkeypatch) ->
     monkeypatch.setattr(fl, "run_mcap", spy)
     assert cli.main(["run", "--out", str(tmp_path / "run"), "--no-figures", *SHORT]) == 0
     assert seen == [True] and not (tmp_path / "run" / ".staging").exists()
+
+
+def test_deferred_signals_wait_for_the_block_even_with_other_threads() -> None:
+    """A SIGTERM sent to the process while another thread runs (which the kernel may pick to
+    deliver it) is raised only after the deferred block, once."""
+    import threading
+
+    from cdprfollow.study.signals import deferred, interruptible
+
+    stop = threading.Event()
+    worker = threading.Thread(target=stop.wait, daemon=True)
+    worker.start()
+    done = []
+    try:
+        with pytest.raises(RunInterrupted), interruptible():
+            with deferred():
+                os.kill(os.getpid(), signal.SIGTERM)
+                time.sleep(0.05)
+                done.append("block")
+            done.append("after")
+    finally:
+        stop.set()
+        worker.join()
+    assert done == ["block"]

@@ -41,16 +41,29 @@ def interruptible() -> Iterator[None]:
 
 @contextlib.contextmanager
 def deferred() -> Iterator[None]:
-    """Within the block, SIGINT/SIGTERM wait (blocked); they are delivered after it.
+    """Within the block, SIGINT/SIGTERM wait; the first one is raised again after it.
 
-    For the last words of an interrupted run (its ``metrics.json``): a second signal must
-    not cut them short. Outside the main thread the block runs unchanged.
+    For work a signal must not cut in two: a log flush (its rows written and counted) and the
+    last words of an interrupted run (its ``metrics.json``). The Python-level handlers are
+    swapped for one that only records the signal: blocking the signal in this thread
+    (``pthread_sigmask``) would not do, since the kernel hands a process-directed signal to
+    any thread that does not block it (BLAS's, a ROS executor's) and Python then runs the
+    handler in the main thread all the same. Outside the main thread the block runs
+    unchanged.
     """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, SIGNALS)
+    pending: list[int] = []
+
+    def hold(signum: int, frame: FrameType | None) -> None:
+        pending.append(signum)
+
+    previous = {s: signal.signal(s, hold) for s in SIGNALS}
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        if pending:
+            signal.raise_signal(pending[0])
