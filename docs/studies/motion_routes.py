@@ -25,7 +25,10 @@ Usage (from the repository root)::
 prints one row per scene, camera and law: the median and the worst over the seeds.
 ``--set KEY=VALUE`` applies a scenario override to every run; ``--preview FIELD=VALUE``
 changes a :class:`~cdprfollow.control.preview.PreviewConfig` field of the preview laws in this
-process (``--preview adaptive_window=true``); ``--csv FILE`` writes the per-run rows. The
+process (``--preview adaptive_window=true``); ``--event-step H`` runs the loop event-driven
+(``Rates.event_step`` = H s, a command on each fresh distance reading, as the ROS 2 controller
+node runs it; there is no scenario field for it, the script replaces the built experiment's
+rates); ``--csv FILE`` writes the per-run rows. The
 column ``metric_tilt_deg`` is ``metrics.json``'s ``motion.tilt.off_creases.rms_deg`` (the tilt
 against the true normal under the platform's origin, ``study/metrics.py``).
 """
@@ -47,6 +50,7 @@ from cdprfollow.control import preview
 from cdprfollow.control.tasks import estimate_plane
 from cdprfollow.errors import ModelError
 from cdprfollow.sim.record import PHASES
+from cdprfollow.study import experiment
 from cdprfollow.study.experiment import run_experiment
 from cdprfollow.study.scenario.loading import load_scenario
 
@@ -177,6 +181,18 @@ def set_preview_defaults(fields: Sequence[str]) -> preview.PreviewConfig:
     return cfg
 
 
+def set_event_step(step: float) -> None:
+    """Run every experiment of this process event-driven: the built experiment's
+    ``Rates.event_step`` set to ``step`` (s; it must divide ``control.period``)."""
+    build = experiment.build_experiment
+
+    def build_events(s: Any) -> Any:
+        exp = build(s)
+        return dataclasses.replace(exp, rates=dataclasses.replace(exp.rates, event_step=step))
+
+    experiment.build_experiment = build_events  # type: ignore[assignment]
+
+
 def _cell(values: list[float], column: str) -> str:
     v = np.array([x for x in values if x is not None and np.isfinite(x)], dtype=float)
     if not v.size:
@@ -196,8 +212,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--seeds", default="0-4")
     ap.add_argument("--set", action="append", default=[], dest="overrides")
     ap.add_argument("--preview", action="append", default=[], dest="preview")
+    ap.add_argument("--event-step", type=float, default=0.0)
     ap.add_argument("--csv", default=None)
     args = ap.parse_args(argv)
+    if args.event_step > 0.0:
+        set_event_step(args.event_step)
+        print(f"event-driven loop: event_step = {args.event_step:g} s", flush=True)
     if args.preview:
         print(f"preview: {set_preview_defaults(args.preview)}", flush=True)
     rows = []

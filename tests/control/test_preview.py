@@ -89,6 +89,8 @@ def test_config_refuses_bad_values() -> None:
         PreviewConfig(change_readings=0)
     with pytest.raises(ModelError, match="reading_std"):
         PreviewConfig(reading_std=0.0)
+    with pytest.raises(ModelError, match="change_single_sigmas"):
+        PreviewConfig(change_single_sigmas=-1.0)
 
 
 def test_the_leading_beam_gets_its_own_window(monkeypatch) -> None:
@@ -333,3 +335,66 @@ def test_local_slope_with_a_hinge_gives_the_slope_after_the_bend() -> None:
     assert got == pytest.approx(0.45, abs=1e-9)
     assert local_slope(pts, np.zeros(12, dtype=int), np.zeros(3), np.array([0.0, 1.0]),
                        PreviewConfig(), hinge=-0.001) is None
+
+
+def test_one_reading_detects_a_crease_when_its_residual_is_large() -> None:
+    """A 25° crease 3.1 mm behind a reading (0.1 mm after the previous one): that first
+    reading past the bend is ≈ 1.45 mm off the line, a statistic of ≈ 5 σ in the median
+    (its own noise and the extrapolated line's). With the single-reading test at k1 = 4.5
+    it is detected on that reading on 147 of 200 traverses (this seed); the two-reading sum
+    alone, diluted by the reading before the bend, on 16."""
+    g, rng = np.tan(np.radians(25.0)), np.random.default_rng(11)
+    bend = (12.0 + 0.1 / 3.2) * SPACING
+    first = 13
+    single = PreviewConfig(change_single_sigmas=4.5)
+    pair = PreviewConfig()
+    hits = {"single": 0, "pair": 0}
+    for _ in range(200):
+        u_all = SPACING * np.arange(first + 1)
+        z_all = g * np.maximum(u_all - bend, 0.0) + rng.normal(0.0, SIGMA, u_all.size)
+        u = u_all - u_all[-1]
+        near = np.abs(u) <= single.reach
+        for name, cfg in (("single", single), ("pair", pair)):
+            m = preview.change_detected(u[near], z_all[near], cfg.window, cfg)
+            hits[name] += m > 0
+            if name == "single" and m:
+                assert m in (1, 2)
+    assert hits["single"] >= 130
+    assert hits["pair"] < 40
+
+
+@pytest.mark.parametrize("radius", [0.9, 0.5])
+def test_one_reading_test_is_quiet_on_a_noisy_curve(radius: float) -> None:
+    """The convex arcs of ``test_slope_change_is_quiet_on_a_noisy_curve`` with the
+    single-reading test at k1 = 4.5 added (a Gaussian false alarm 2 Q(4.5) = 6.8e-6 per
+    test):
+    no more alarms than the two-reading test alone allows (fewer than 0.1 % of 5760)."""
+    cfg = PreviewConfig(change_single_sigmas=4.5)
+    rng = np.random.default_rng(3)
+    alarms = tests = 0
+    for _ in range(60):
+        u_all = SPACING * np.arange(100)
+        z_all = (np.sqrt(radius ** 2 - (u_all - 0.15) ** 2) - radius
+                 + rng.normal(0.0, SIGMA, u_all.size))
+        for k in range(u_all.size):
+            u = u_all[:k + 1] - u_all[k]
+            near = np.abs(u) <= cfg.reach
+            if np.count_nonzero(near) < cfg.change_readings + 3:
+                continue
+            tests += 1
+            alarms += preview.change_detected(u[near], z_all[:k + 1][near], cfg.window,
+                                              cfg) > 0
+    assert tests > 5000
+    assert alarms / tests < 1e-3
+
+
+def test_one_reading_test_passes_a_single_outlier_the_pair_test_does_not() -> None:
+    """A single 8 σ outlier as the newest reading, the one before it on the other side:
+    the two-reading test stays quiet (opposite sides), the single-reading test at k1 = 5
+    fires on it — the cost of detecting one reading sooner (docs/studies.md)."""
+    u = SPACING * np.arange(-9, 1)
+    z = np.zeros(u.size)
+    z[-2], z[-1] = -0.5 * SIGMA, 8 * SIGMA
+    assert preview.change_detected(u, z, 0.008, PreviewConfig()) == 0
+    assert preview.change_detected(u, z, 0.008, PreviewConfig(change_single_sigmas=5.0)) == 1
+    assert preview.change_detected(u, z, 0.008, PreviewConfig(change_single_sigmas=9.0)) == 0

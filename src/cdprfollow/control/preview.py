@@ -35,7 +35,7 @@ crease, not one that drifts on a curve), until the footprint is ``change_hold`` 
 past the detected change point, that is until the long window has filled on the new slope.
 
 Pure functions (:func:`local_slope`, :func:`slope_change`, :func:`feedforward_rates`) carry
-the mathematics;
+the mathematics (:func:`change_detected` the slope-change test);
 :class:`PreviewModel` holds the map and is what the controller calls, once per tick.
 """
 
@@ -92,6 +92,9 @@ class PreviewConfig:
         change_sigmas: k, by how many standard deviations of their sum (from
             ``reading_std`` and the fit's own uncertainty): a Gaussian false alarm has a
             probability below 2 Q(k), 6e-5 at k = 4 (docs/studies.md measures 3, 4 and 4.5).
+        change_single_sigmas: k1, or None: the newest reading alone also detects a change
+            when its residual passes k1 σ (its own noise and the line's), whatever the
+            m-reading test says: one reading earlier where the evidence is strong.
         reading_std: σ (m) of one distance reading the detector assumes: the sensors'
             resolution, 0.2 mm (paper §II-A.1); the calibration offset cancels in the fit.
         change_hold: the short window is kept until the footprint is this many long windows
@@ -114,6 +117,7 @@ class PreviewConfig:
     change_fit: str = "short"
     change_readings: int = 2
     change_sigmas: float = 4.0
+    change_single_sigmas: float | None = None
     reading_std: float = 0.2e-3
     change_hold: float = 2.0
 
@@ -124,6 +128,11 @@ class PreviewConfig:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0.0):
                 raise ModelError(f"PreviewConfig.{name}: expected a finite number > 0, "
                                  f"got {v!r}")
+        k1 = self.change_single_sigmas
+        if k1 is not None and not (isinstance(k1, (int, float)) and math.isfinite(k1)
+                                   and k1 > 0.0):
+            raise ModelError(f"PreviewConfig.change_single_sigmas: expected None or a finite "
+                             f"number > 0, got {k1!r}")
         lw = self.leading_window
         if lw is not None and not (isinstance(lw, (int, float)) and math.isfinite(lw)
                                    and lw > 0.0):
@@ -255,6 +264,36 @@ def slope_change(u: Array, z: Array, window: float, reading_std: float, readings
         return 0.0
     total = lin.sum(axis=1)
     return float(resid.sum() / (reading_std * np.sqrt(m + total @ total)))
+
+
+def change_detected(u: Array, z: Array, window: float,
+                    config: PreviewConfig = PreviewConfig()) -> int:
+    """Whether one sensor's newest readings have left the line of its older ones.
+
+    :func:`slope_change` on the newest m = ``config.change_readings`` readings beyond
+    k = ``config.change_sigmas``; else, with ``config.change_single_sigmas`` = k1, on the
+    newest reading alone beyond k1 (a kink met well before the next reading: its first
+    reading past is already far off the line, one reading sooner than the m-reading test).
+
+    Args:
+        u: along-path coordinates (m), (k,), oldest first (see :func:`slope_change`).
+        z: heights (m), (k,), one sensor's.
+        window: σ (m) of the line's weights.
+        config: the test's parameters (``reading_std``, ``min_spread`` too).
+
+    Returns:
+        how many of the newest readings left the line (m, or 1 by the single-reading test),
+        0 when no change is detected.
+    """
+    m = config.change_readings
+    stat = slope_change(u, z, window, config.reading_std, m, config.min_spread)
+    if stat is not None and abs(stat) > config.change_sigmas:
+        return m
+    k1 = config.change_single_sigmas
+    if k1 is None or m == 1:
+        return 0
+    one = slope_change(u, z, window, config.reading_std, 1, config.min_spread)
+    return 1 if one is not None and abs(one) > k1 else 0
 
 
 def feedforward_rates(slopes: Array, speed: float, platform_slope: float) -> Array:
@@ -403,7 +442,7 @@ class PreviewModel:
 
     def _slope_changed(self, lead: int, foot: Array, direction: Array, window: float) -> bool:
         """Whether the leading beam's slope has changed: the footprint is less than
-        ``change_hold`` long windows past a change detected earlier, or :func:`slope_change`
+        ``change_hold`` long windows past a change detected earlier, or :func:`change_detected`
         on its own readings within ``reach`` of its footprint, against the long ``window``,
         detects one now."""
         cfg = self.config
@@ -415,10 +454,8 @@ class PreviewModel:
         k = np.flatnonzero(self.sources == lead)
         u = (self.points[k, :2] - foot[:2]) @ direction
         near = np.flatnonzero(np.abs(u) <= cfg.reach)
-        m = cfg.change_readings
-        stat = slope_change(u[near], self.points[k[near], 2], window, cfg.reading_std, m,
-                            cfg.min_spread)
-        if stat is None or not abs(stat) > cfg.change_sigmas:
+        m = change_detected(u[near], self.points[k[near], 2], window, cfg)
+        if not m:
             return False
         before, after = self.points[k[near[-m - 1]], :2], self.points[k[near[-m]], :2]
         self._change = (lead, 0.5 * (before + after))
