@@ -91,6 +91,8 @@ def test_config_refuses_bad_values() -> None:
         PreviewConfig(reading_std=0.0)
     with pytest.raises(ModelError, match="change_single_sigmas"):
         PreviewConfig(change_single_sigmas=-1.0)
+    with pytest.raises(ModelError, match="echo_cone"):
+        PreviewConfig(echo_cone=2.0)
 
 
 def test_the_leading_beam_gets_its_own_window(monkeypatch) -> None:
@@ -398,3 +400,21 @@ def test_one_reading_test_passes_a_single_outlier_the_pair_test_does_not() -> No
     assert preview.change_detected(u, z, 0.008, PreviewConfig()) == 0
     assert preview.change_detected(u, z, 0.008, PreviewConfig(change_single_sigmas=5.0)) == 1
     assert preview.change_detected(u, z, 0.008, PreviewConfig(change_single_sigmas=9.0)) == 0
+
+
+@pytest.mark.parametrize("alpha_deg", [10.0, 25.0, 40.0])
+def test_feedforward_with_the_cone_cancels_the_edge_ray_reading(alpha_deg: float) -> None:
+    """A level platform over a ramp of angle α > the cone's 4°: the nearest echo comes along
+    the cone's edge ray tilted towards the ramp, s(y) = (z0 − y tan α)/(cos 4° + tan α sin 4°),
+    which changes 1/cos(α − 4°) faster than the normal distance; the feed-forward with
+    ``cone`` is its opposite (finite difference), without it it falls short by that factor.
+    Within the cone (a 3° ramp) the two agree."""
+    a, c, v, h = np.radians(alpha_deg), np.radians(4.0), 0.04, 1e-6
+    s = lambda y: (0.3 - y * np.tan(a)) / (np.cos(c) + np.tan(a) * np.sin(c))  # noqa: E731
+    rate = (s(v * h) - s(-v * h)) / (2 * h)
+    ff = feedforward_rates(np.array([np.tan(a)]), v, 0.0, cone=c)
+    assert ff[0] == pytest.approx(-rate, rel=1e-8)
+    plain = feedforward_rates(np.array([np.tan(a)]), v, 0.0)
+    assert plain[0] == pytest.approx(-rate * np.cos(a - c), rel=1e-8)
+    g = np.array([np.tan(np.radians(3.0)), np.nan])
+    assert np.array_equal(feedforward_rates(g, v, 0.0, cone=c), feedforward_rates(g, v, 0.0))

@@ -99,6 +99,11 @@ class PreviewConfig:
             resolution, 0.2 mm (paper §II-A.1); the calibration offset cancels in the fit.
         change_hold: the short window is kept until the footprint is this many long windows
             along the path past the detected change point.
+        echo_cone: α (rad), the half-angle of the beams' cone, or None. With α, the
+            feed-forward takes the reading for the nearest echo in the cone
+            (:func:`feedforward_rates`): along the cone's edge ray where the surface is
+            tilted against the platform by more than α (over a 25° ramp it changes 1.07 times
+            faster than the normal distance does).
     """
 
     window: float = 0.008
@@ -120,6 +125,7 @@ class PreviewConfig:
     change_single_sigmas: float | None = None
     reading_std: float = 0.2e-3
     change_hold: float = 2.0
+    echo_cone: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("window", "reach", "across", "min_spread", "change_window",
@@ -133,6 +139,10 @@ class PreviewConfig:
                                    and k1 > 0.0):
             raise ModelError(f"PreviewConfig.change_single_sigmas: expected None or a finite "
                              f"number > 0, got {k1!r}")
+        ec = self.echo_cone
+        if ec is not None and not (isinstance(ec, (int, float)) and 0.0 < ec < math.pi / 2):
+            raise ModelError(f"PreviewConfig.echo_cone: expected None or a half-angle in "
+                             f"(0, π/2) rad, got {ec!r}")
         lw = self.leading_window
         if lw is not None and not (isinstance(lw, (int, float)) and math.isfinite(lw)
                                    and lw > 0.0):
@@ -296,7 +306,8 @@ def change_detected(u: Array, z: Array, window: float,
     return 1 if one is not None and abs(one) > k1 else 0
 
 
-def feedforward_rates(slopes: Array, speed: float, platform_slope: float) -> Array:
+def feedforward_rates(slopes: Array, speed: float, platform_slope: float,
+                      cone: float | None = None) -> Array:
     """ė1*_i = (n_i − z_p)·v∥ (m/s) for each beam (module docstring).
 
     In the vertical plane of the path, the surface under beam i has slope g_i, the platform's
@@ -309,12 +320,20 @@ def feedforward_rates(slopes: Array, speed: float, platform_slope: float) -> Arr
         slopes: g_i (m/m), (n,); NaN: no slope known, that beam gets no feed-forward.
         speed: v_h, the planned horizontal speed along the path's direction (m/s).
         platform_slope: β (m/m).
+        cone: α (rad), the beams' cone half-angle, or None. The nearest echo comes along the
+            normal while the surface's tilt against the platform, |atan g − atan β|, is
+            within α; beyond, along the cone's edge ray at incidence γ = that tilt − α on
+            the surface, and the reading, a distance along that ray, changes 1/cos γ faster:
+            ``n·v∥ / cos γ``. None: γ = 0.
 
     Returns:
         (n,) rates (m/s), 0 where the slope is NaN.
     """
     g = np.asarray(slopes, dtype=float)
     out = speed * (g - platform_slope) / np.sqrt(1.0 + g * g)
+    if cone is not None:
+        gamma = np.maximum(np.abs(np.arctan(g) - math.atan(platform_slope)) - cone, 0.0)
+        out = out / np.cos(np.nan_to_num(gamma))
     return np.where(np.isfinite(g), out, 0.0)
 
 
@@ -480,14 +499,14 @@ class PreviewModel:
         g = self.slopes(distances, direction)
         beta_e = platform_slope(self.pose[:3, 2], direction)
         if self.config.absolute_tilt:
-            self.rates = feedforward_rates(g, speed, beta_e)
+            self.rates = feedforward_rates(g, speed, beta_e, self.config.echo_cone)
             return self.rates
         if self._reference is None:
             if not np.isfinite(g).all():
                 return self.rates
             self._reference = (beta_e, float(np.mean(g)))
         beta = beta_e - self._reference[0] + self._reference[1]
-        self.rates = feedforward_rates(g, speed, beta)
+        self.rates = feedforward_rates(g, speed, beta, self.config.echo_cone)
         return self.rates
 
 
