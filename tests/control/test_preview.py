@@ -160,7 +160,7 @@ def test_preview_follows_the_crease_and_the_panel_better_than_gpm(monkeypatch) -
 
 def test_the_closed_loop_bounds_fail_without_the_feedforward(monkeypatch) -> None:
     monkeypatch.setattr(preview, "feedforward_rates",
-                        lambda slopes, speed, beta: np.zeros(np.shape(slopes)))
+                        lambda slopes, *args: np.zeros(np.shape(slopes)))
     mean_max, tilt_rms = _moving_deviations(_run("gpm-preview"))
     assert mean_max > 3.0 and tilt_rms > 0.5
 
@@ -187,7 +187,11 @@ def test_the_map_of_a_ramp_gives_its_slope_and_feedforward() -> None:
         model.observe(t, s, np.ones(3, dtype=bool), np.full(3, t), lengths, None, pose)
     assert np.allclose(model.slopes(s, np.array([0.0, 1.0])), g, atol=1e-6)
     ff = model.feedforward(s, np.array([0.0, 0.04, 0.0]))
-    assert np.allclose(ff, 0.04 * np.sin(np.arctan(g)), atol=1e-7)
+    a, cone = np.arctan(g), model.config.echo_cone   # the nearest echo along the cone's edge
+    assert np.allclose(ff, 0.04 * np.sin(a) / np.cos(a - cone), atol=1e-7)
+    model.config = PreviewConfig(echo_cone=None)     # the normal distance's rate
+    ff = model.feedforward(s, np.array([0.0, 0.04, 0.0]))
+    assert np.allclose(ff, 0.04 * np.sin(a), atol=1e-7)
 
 
 def test_encoder_estimate_builds_a_at_the_encoder_pose_and_keeps_the_camera_pose() -> None:

@@ -21,7 +21,10 @@ plane (z_p ∝ (β d, −1), from the encoders' orientation), v_h the planned ho
 g_i is a weighted linear fit of the map's heights on u around the beam's footprint, one
 intercept per sensor that contributed points (their calibration offsets differ; a common
 slope). On a plane the platform is parallel to the feed-forward is zero; over a ramp it is
-the ramp's rate (tests/control/test_preview.py).
+the ramp's rate (tests/control/test_preview.py). Where the surface is tilted against the
+platform by more than the ultrasonic cone's half-angle α (``echo_cone``), the nearest echo
+comes along the cone's edge ray, at incidence γ = |atan g_i − atan β| − α, and the reading
+changes 1/cos γ faster than the normal distance: ė1*_i is divided by cos γ.
 
 The same law builds Â (eq. 14) at the encoders' pose instead of the camera's
 (:func:`encoder_estimate`): with the camera's biased pose the path's lateral motion is not in
@@ -103,7 +106,8 @@ class PreviewConfig:
             feed-forward takes the reading for the nearest echo in the cone
             (:func:`feedforward_rates`): along the cone's edge ray where the surface is
             tilted against the platform by more than α (over a 25° ramp it changes 1.07 times
-            faster than the normal distance does).
+            faster than the normal distance does). 4°: the ultrasonic beam the scenarios
+            assume (``sensors.cone_half_angle_deg``); None: the normal distance (γ = 0).
     """
 
     window: float = 0.008
@@ -125,7 +129,7 @@ class PreviewConfig:
     change_single_sigmas: float | None = None
     reading_std: float = 0.2e-3
     change_hold: float = 2.0
-    echo_cone: float | None = None
+    echo_cone: float | None = math.radians(4.0)
 
     def __post_init__(self) -> None:
         for name in ("window", "reach", "across", "min_spread", "change_window",
