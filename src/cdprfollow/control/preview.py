@@ -328,7 +328,7 @@ def feedforward_rates(slopes: Array, speed: float, platform_slope: float,
             normal while the surface's tilt against the platform, |atan g − atan β|, is
             within α; beyond, along the cone's edge ray at incidence γ = that tilt − α on
             the surface, and the reading, a distance along that ray, changes 1/cos γ faster:
-            ``n·v∥ / cos γ``. None: γ = 0.
+            ``n·v∥ / cos γ`` (γ at most 60°, a factor of 2 at most). None: γ = 0.
 
     Returns:
         (n,) rates (m/s), 0 where the slope is NaN.
@@ -336,7 +336,8 @@ def feedforward_rates(slopes: Array, speed: float, platform_slope: float,
     g = np.asarray(slopes, dtype=float)
     out = speed * (g - platform_slope) / np.sqrt(1.0 + g * g)
     if cone is not None:
-        gamma = np.maximum(np.abs(np.arctan(g) - math.atan(platform_slope)) - cone, 0.0)
+        gamma = np.clip(np.abs(np.arctan(g) - math.atan(platform_slope)) - cone, 0.0,
+                        math.pi / 3)
         out = out / np.cos(np.nan_to_num(gamma))
     return np.where(np.isfinite(g), out, 0.0)
 
