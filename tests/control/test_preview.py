@@ -89,6 +89,10 @@ def test_config_refuses_bad_values() -> None:
         PreviewConfig(change_readings=0)
     with pytest.raises(ModelError, match="reading_std"):
         PreviewConfig(reading_std=0.0)
+    with pytest.raises(ModelError, match="change_single_sigmas"):
+        PreviewConfig(change_single_sigmas=-1.0)
+    with pytest.raises(ModelError, match="echo_cone"):
+        PreviewConfig(echo_cone=2.0)
 
 
 def test_the_leading_beam_gets_its_own_window(monkeypatch) -> None:
@@ -156,7 +160,7 @@ def test_preview_follows_the_crease_and_the_panel_better_than_gpm(monkeypatch) -
 
 def test_the_closed_loop_bounds_fail_without_the_feedforward(monkeypatch) -> None:
     monkeypatch.setattr(preview, "feedforward_rates",
-                        lambda slopes, speed, beta: np.zeros(np.shape(slopes)))
+                        lambda slopes, *args: np.zeros(np.shape(slopes)))
     mean_max, tilt_rms = _moving_deviations(_run("gpm-preview"))
     assert mean_max > 3.0 and tilt_rms > 0.5
 
@@ -183,7 +187,11 @@ def test_the_map_of_a_ramp_gives_its_slope_and_feedforward() -> None:
         model.observe(t, s, np.ones(3, dtype=bool), np.full(3, t), lengths, None, pose)
     assert np.allclose(model.slopes(s, np.array([0.0, 1.0])), g, atol=1e-6)
     ff = model.feedforward(s, np.array([0.0, 0.04, 0.0]))
-    assert np.allclose(ff, 0.04 * np.sin(np.arctan(g)), atol=1e-7)
+    a, cone = np.arctan(g), model.config.echo_cone   # the nearest echo along the cone's edge
+    assert np.allclose(ff, 0.04 * np.sin(a) / np.cos(a - cone), atol=1e-7)
+    model.config = PreviewConfig(echo_cone=None)     # the normal distance's rate
+    ff = model.feedforward(s, np.array([0.0, 0.04, 0.0]))
+    assert np.allclose(ff, 0.04 * np.sin(a), atol=1e-7)
 
 
 def test_encoder_estimate_builds_a_at_the_encoder_pose_and_keeps_the_camera_pose() -> None:
@@ -333,3 +341,84 @@ def test_local_slope_with_a_hinge_gives_the_slope_after_the_bend() -> None:
     assert got == pytest.approx(0.45, abs=1e-9)
     assert local_slope(pts, np.zeros(12, dtype=int), np.zeros(3), np.array([0.0, 1.0]),
                        PreviewConfig(), hinge=-0.001) is None
+
+
+def test_one_reading_detects_a_crease_when_its_residual_is_large() -> None:
+    """A 25° crease 3.1 mm behind a reading (0.1 mm after the previous one): that first
+    reading past the bend is ≈ 1.45 mm off the line, a statistic of ≈ 5 σ in the median
+    (its own noise and the extrapolated line's). With the single-reading test at k1 = 4.5
+    it is detected on that reading on 147 of 200 traverses (this seed); the two-reading sum
+    alone, diluted by the reading before the bend, on 16."""
+    g, rng = np.tan(np.radians(25.0)), np.random.default_rng(11)
+    bend = (12.0 + 0.1 / 3.2) * SPACING
+    first = 13
+    single = PreviewConfig(change_single_sigmas=4.5)
+    pair = PreviewConfig()
+    hits = {"single": 0, "pair": 0}
+    for _ in range(200):
+        u_all = SPACING * np.arange(first + 1)
+        z_all = g * np.maximum(u_all - bend, 0.0) + rng.normal(0.0, SIGMA, u_all.size)
+        u = u_all - u_all[-1]
+        near = np.abs(u) <= single.reach
+        for name, cfg in (("single", single), ("pair", pair)):
+            m = preview.change_detected(u[near], z_all[near], cfg.window, cfg)
+            hits[name] += m > 0
+            if name == "single" and m:
+                assert m in (1, 2)
+    assert hits["single"] >= 130
+    assert hits["pair"] < 40
+
+
+@pytest.mark.parametrize("radius", [0.9, 0.5])
+def test_one_reading_test_is_quiet_on_a_noisy_curve(radius: float) -> None:
+    """The convex arcs of ``test_slope_change_is_quiet_on_a_noisy_curve`` with the
+    single-reading test at k1 = 4.5 added (a Gaussian false alarm 2 Q(4.5) = 6.8e-6 per
+    test):
+    no more alarms than the two-reading test alone allows (fewer than 0.1 % of 5760)."""
+    cfg = PreviewConfig(change_single_sigmas=4.5)
+    rng = np.random.default_rng(3)
+    alarms = tests = 0
+    for _ in range(60):
+        u_all = SPACING * np.arange(100)
+        z_all = (np.sqrt(radius ** 2 - (u_all - 0.15) ** 2) - radius
+                 + rng.normal(0.0, SIGMA, u_all.size))
+        for k in range(u_all.size):
+            u = u_all[:k + 1] - u_all[k]
+            near = np.abs(u) <= cfg.reach
+            if np.count_nonzero(near) < cfg.change_readings + 3:
+                continue
+            tests += 1
+            alarms += preview.change_detected(u[near], z_all[:k + 1][near], cfg.window,
+                                              cfg) > 0
+    assert tests > 5000
+    assert alarms / tests < 1e-3
+
+
+def test_one_reading_test_passes_a_single_outlier_the_pair_test_does_not() -> None:
+    """A single 8 σ outlier as the newest reading, the one before it on the other side:
+    the two-reading test stays quiet (opposite sides), the single-reading test at k1 = 5
+    fires on it — the cost of detecting one reading sooner (docs/studies.md)."""
+    u = SPACING * np.arange(-9, 1)
+    z = np.zeros(u.size)
+    z[-2], z[-1] = -0.5 * SIGMA, 8 * SIGMA
+    assert preview.change_detected(u, z, 0.008, PreviewConfig()) == 0
+    assert preview.change_detected(u, z, 0.008, PreviewConfig(change_single_sigmas=5.0)) == 1
+    assert preview.change_detected(u, z, 0.008, PreviewConfig(change_single_sigmas=9.0)) == 0
+
+
+@pytest.mark.parametrize("alpha_deg", [10.0, 25.0, 40.0])
+def test_feedforward_with_the_cone_cancels_the_edge_ray_reading(alpha_deg: float) -> None:
+    """A level platform over a ramp of angle α > the cone's 4°: the nearest echo comes along
+    the cone's edge ray tilted towards the ramp, s(y) = (z0 − y tan α)/(cos 4° + tan α sin 4°),
+    which changes 1/cos(α − 4°) faster than the normal distance; the feed-forward with
+    ``cone`` is its opposite (finite difference), without it it falls short by that factor.
+    Within the cone (a 3° ramp) the two agree."""
+    a, c, v, h = np.radians(alpha_deg), np.radians(4.0), 0.04, 1e-6
+    s = lambda y: (0.3 - y * np.tan(a)) / (np.cos(c) + np.tan(a) * np.sin(c))  # noqa: E731
+    rate = (s(v * h) - s(-v * h)) / (2 * h)
+    ff = feedforward_rates(np.array([np.tan(a)]), v, 0.0, cone=c)
+    assert ff[0] == pytest.approx(-rate, rel=1e-8)
+    plain = feedforward_rates(np.array([np.tan(a)]), v, 0.0)
+    assert plain[0] == pytest.approx(-rate * np.cos(a - c), rel=1e-8)
+    g = np.array([np.tan(np.radians(3.0)), np.nan])
+    assert np.array_equal(feedforward_rates(g, v, 0.0, cone=c), feedforward_rates(g, v, 0.0))

@@ -21,7 +21,10 @@ plane (z_p ∝ (β d, −1), from the encoders' orientation), v_h the planned ho
 g_i is a weighted linear fit of the map's heights on u around the beam's footprint, one
 intercept per sensor that contributed points (their calibration offsets differ; a common
 slope). On a plane the platform is parallel to the feed-forward is zero; over a ramp it is
-the ramp's rate (tests/control/test_preview.py).
+the ramp's rate (tests/control/test_preview.py). Where the surface is tilted against the
+platform by more than the ultrasonic cone's half-angle α (``echo_cone``), the nearest echo
+comes along the cone's edge ray, at incidence γ = |atan g_i − atan β| − α, and the reading
+changes 1/cos γ faster than the normal distance: ė1*_i is divided by cos γ.
 
 The same law builds Â (eq. 14) at the encoders' pose instead of the camera's
 (:func:`encoder_estimate`): with the camera's biased pose the path's lateral motion is not in
@@ -35,7 +38,7 @@ crease, not one that drifts on a curve), until the footprint is ``change_hold`` 
 past the detected change point, that is until the long window has filled on the new slope.
 
 Pure functions (:func:`local_slope`, :func:`slope_change`, :func:`feedforward_rates`) carry
-the mathematics;
+the mathematics (:func:`change_detected` the slope-change test);
 :class:`PreviewModel` holds the map and is what the controller calls, once per tick.
 """
 
@@ -92,10 +95,19 @@ class PreviewConfig:
         change_sigmas: k, by how many standard deviations of their sum (from
             ``reading_std`` and the fit's own uncertainty): a Gaussian false alarm has a
             probability below 2 Q(k), 6e-5 at k = 4 (docs/studies.md measures 3, 4 and 4.5).
+        change_single_sigmas: k1, or None: the newest reading alone also detects a change
+            when its residual passes k1 σ (its own noise and the line's), whatever the
+            m-reading test says: one reading earlier where the evidence is strong.
         reading_std: σ (m) of one distance reading the detector assumes: the sensors'
             resolution, 0.2 mm (paper §II-A.1); the calibration offset cancels in the fit.
         change_hold: the short window is kept until the footprint is this many long windows
             along the path past the detected change point.
+        echo_cone: α (rad), the half-angle of the beams' cone, or None. With α, the
+            feed-forward takes the reading for the nearest echo in the cone
+            (:func:`feedforward_rates`): along the cone's edge ray where the surface is
+            tilted against the platform by more than α (over a 25° ramp it changes 1.07 times
+            faster than the normal distance does). 4°: the ultrasonic beam the scenarios
+            assume (``sensors.cone_half_angle_deg``); None: the normal distance (γ = 0).
     """
 
     window: float = 0.008
@@ -114,8 +126,10 @@ class PreviewConfig:
     change_fit: str = "short"
     change_readings: int = 2
     change_sigmas: float = 4.0
+    change_single_sigmas: float | None = None
     reading_std: float = 0.2e-3
     change_hold: float = 2.0
+    echo_cone: float | None = math.radians(4.0)
 
     def __post_init__(self) -> None:
         for name in ("window", "reach", "across", "min_spread", "change_window",
@@ -124,6 +138,15 @@ class PreviewConfig:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0.0):
                 raise ModelError(f"PreviewConfig.{name}: expected a finite number > 0, "
                                  f"got {v!r}")
+        k1 = self.change_single_sigmas
+        if k1 is not None and not (isinstance(k1, (int, float)) and math.isfinite(k1)
+                                   and k1 > 0.0):
+            raise ModelError(f"PreviewConfig.change_single_sigmas: expected None or a finite "
+                             f"number > 0, got {k1!r}")
+        ec = self.echo_cone
+        if ec is not None and not (isinstance(ec, (int, float)) and 0.0 < ec < math.pi / 2):
+            raise ModelError(f"PreviewConfig.echo_cone: expected None or a half-angle in "
+                             f"(0, π/2) rad, got {ec!r}")
         lw = self.leading_window
         if lw is not None and not (isinstance(lw, (int, float)) and math.isfinite(lw)
                                    and lw > 0.0):
@@ -257,7 +280,38 @@ def slope_change(u: Array, z: Array, window: float, reading_std: float, readings
     return float(resid.sum() / (reading_std * np.sqrt(m + total @ total)))
 
 
-def feedforward_rates(slopes: Array, speed: float, platform_slope: float) -> Array:
+def change_detected(u: Array, z: Array, window: float,
+                    config: PreviewConfig = PreviewConfig()) -> int:
+    """Whether one sensor's newest readings have left the line of its older ones.
+
+    :func:`slope_change` on the newest m = ``config.change_readings`` readings beyond
+    k = ``config.change_sigmas``; else, with ``config.change_single_sigmas`` = k1, on the
+    newest reading alone beyond k1 (a kink met well before the next reading: its first
+    reading past is already far off the line, one reading sooner than the m-reading test).
+
+    Args:
+        u: along-path coordinates (m), (k,), oldest first (see :func:`slope_change`).
+        z: heights (m), (k,), one sensor's.
+        window: σ (m) of the line's weights.
+        config: the test's parameters (``reading_std``, ``min_spread`` too).
+
+    Returns:
+        how many of the newest readings left the line (m, or 1 by the single-reading test),
+        0 when no change is detected.
+    """
+    m = config.change_readings
+    stat = slope_change(u, z, window, config.reading_std, m, config.min_spread)
+    if stat is not None and abs(stat) > config.change_sigmas:
+        return m
+    k1 = config.change_single_sigmas
+    if k1 is None or m == 1:
+        return 0
+    one = slope_change(u, z, window, config.reading_std, 1, config.min_spread)
+    return 1 if one is not None and abs(one) > k1 else 0
+
+
+def feedforward_rates(slopes: Array, speed: float, platform_slope: float,
+                      cone: float | None = None) -> Array:
     """ė1*_i = (n_i − z_p)·v∥ (m/s) for each beam (module docstring).
 
     In the vertical plane of the path, the surface under beam i has slope g_i, the platform's
@@ -270,12 +324,21 @@ def feedforward_rates(slopes: Array, speed: float, platform_slope: float) -> Arr
         slopes: g_i (m/m), (n,); NaN: no slope known, that beam gets no feed-forward.
         speed: v_h, the planned horizontal speed along the path's direction (m/s).
         platform_slope: β (m/m).
+        cone: α (rad), the beams' cone half-angle, or None. The nearest echo comes along the
+            normal while the surface's tilt against the platform, |atan g − atan β|, is
+            within α; beyond, along the cone's edge ray at incidence γ = that tilt − α on
+            the surface, and the reading, a distance along that ray, changes 1/cos γ faster:
+            ``n·v∥ / cos γ`` (γ at most 60°, a factor of 2 at most). None: γ = 0.
 
     Returns:
         (n,) rates (m/s), 0 where the slope is NaN.
     """
     g = np.asarray(slopes, dtype=float)
     out = speed * (g - platform_slope) / np.sqrt(1.0 + g * g)
+    if cone is not None:
+        gamma = np.clip(np.abs(np.arctan(g) - math.atan(platform_slope)) - cone, 0.0,
+                        math.pi / 3)
+        out = out / np.cos(np.nan_to_num(gamma))
     return np.where(np.isfinite(g), out, 0.0)
 
 
@@ -403,7 +466,7 @@ class PreviewModel:
 
     def _slope_changed(self, lead: int, foot: Array, direction: Array, window: float) -> bool:
         """Whether the leading beam's slope has changed: the footprint is less than
-        ``change_hold`` long windows past a change detected earlier, or :func:`slope_change`
+        ``change_hold`` long windows past a change detected earlier, or :func:`change_detected`
         on its own readings within ``reach`` of its footprint, against the long ``window``,
         detects one now."""
         cfg = self.config
@@ -415,10 +478,8 @@ class PreviewModel:
         k = np.flatnonzero(self.sources == lead)
         u = (self.points[k, :2] - foot[:2]) @ direction
         near = np.flatnonzero(np.abs(u) <= cfg.reach)
-        m = cfg.change_readings
-        stat = slope_change(u[near], self.points[k[near], 2], window, cfg.reading_std, m,
-                            cfg.min_spread)
-        if stat is None or not abs(stat) > cfg.change_sigmas:
+        m = change_detected(u[near], self.points[k[near], 2], window, cfg)
+        if not m:
             return False
         before, after = self.points[k[near[-m - 1]], :2], self.points[k[near[-m]], :2]
         self._change = (lead, 0.5 * (before + after))
@@ -443,14 +504,14 @@ class PreviewModel:
         g = self.slopes(distances, direction)
         beta_e = platform_slope(self.pose[:3, 2], direction)
         if self.config.absolute_tilt:
-            self.rates = feedforward_rates(g, speed, beta_e)
+            self.rates = feedforward_rates(g, speed, beta_e, self.config.echo_cone)
             return self.rates
         if self._reference is None:
             if not np.isfinite(g).all():
                 return self.rates
             self._reference = (beta_e, float(np.mean(g)))
         beta = beta_e - self._reference[0] + self._reference[1]
-        self.rates = feedforward_rates(g, speed, beta)
+        self.rates = feedforward_rates(g, speed, beta, self.config.echo_cone)
         return self.rates
 
 
