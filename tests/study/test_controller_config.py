@@ -21,3 +21,17 @@ def test_the_preview_detector_assumes_the_scenarios_reading_noise() -> None:
     assert c.preview is kept and kept.config.reading_std == 0.0005
     default = build_experiment(load_scenario("cogiro")).controller
     assert default.preview is not None and default.preview.config.reading_std == 0.2e-3
+
+
+def test_the_preview_takes_the_cone_of_ultrasonic_sensors_and_none_for_a_laser() -> None:
+    """The nearest-echo rate correction belongs to a cone: a laser's single ray has none."""
+    import math
+
+    wide = build_experiment(load_scenario("acrobot", ["task.law=gpm-preview",
+                                                      "sensors.cone_half_angle_deg=6"]))
+    assert wide.controller.preview is not None
+    assert wide.controller.preview.config.echo_cone == math.radians(6.0)
+    laser = build_experiment(load_scenario("acrobot", ["task.law=gpm-preview",
+                                                       "sensors.kind=laser"]))
+    assert laser.controller.preview is not None
+    assert laser.controller.preview.config.echo_cone is None

@@ -140,6 +140,9 @@ class ControllerConfig:
         distance_std: σ (m) of one distance reading as the controller assumes it (the
             sensors' specification), for the slope-change detector of ``gpm-preview``
             (:func:`cdprfollow.control.preview.slope_change`): its thresholds are in these σ.
+        echo_cone: half-angle α (rad) of the ultrasonic beams' cone (``beam="normal"``), for
+            ``gpm-preview``'s rate of the nearest echo (``PreviewConfig.echo_cone``); ignored
+            with ``beam="ray"`` (a laser's single ray).
         ivw_camera_position_std: σ_v (m) of the camera's position, for the ``ivw`` weights.
         ivw_camera_rotation_std: σ_rot (rad) of each camera tilt, for the ``ivw`` weights.
         path: the inspection path (:class:`~cdprfollow.control.trajectory.PathSpec`): the
@@ -186,6 +189,7 @@ class ControllerConfig:
     path: PathSpec = field(default_factory=PathSpec)
     guard: GuardConfig = field(default_factory=GuardConfig)
     distance_std: float = 0.2e-3
+    echo_cone: float = math.radians(4.0)
 
     def __post_init__(self) -> None:
         require_finite_fields(self, (
@@ -193,7 +197,7 @@ class ControllerConfig:
             "max_cable_acceleration", "period", "v_max", "a_max", "waypoint_period",
             "tension_gain", "preflight_spacing", "start_tolerance", "start_timeout",
             "max_wait", "ivw_distance_std", "ivw_camera_position_std", "ivw_camera_rotation_std",
-            "distance_std"), positive=True)
+            "distance_std", "echo_cone"), positive=True)
         require_finite_fields(self, ("preflight_position_margin", "tension_margin",
                                      "slack_tension", "tension_watch",
                                      "preflight_rotation_margin_deg"), positive=False)
@@ -322,7 +326,8 @@ class SurfaceFollowingController:
         """T2, eq. (17), (19), with the waypoint-velocity feed-forward."""
         keep = getattr(self, "preview", None)
         preview_cfg = replace(keep.config if keep is not None else PreviewConfig(),
-                                          reading_std=cfg.distance_std)
+                              reading_std=cfg.distance_std,
+                              echo_cone=cfg.echo_cone if cfg.beam == "normal" else None)
         if keep is not None:
             keep.config = preview_cfg
         self.preview: PreviewModel | None = (

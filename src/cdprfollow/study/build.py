@@ -168,6 +168,7 @@ def controller_config(s: Scenario) -> ControllerConfig:
         start_timeout=s.safety.start_timeout, max_wait=s.safety.max_wait,
         ivw_camera_rotation_std=ivw_camera_rotation_std(),
         distance_std=s.sensors.noise_std,
+        echo_cone=math.radians(s.sensors.cone_half_angle_deg),
         path=path_spec(s),
         guard=GuardConfig(min_standoff=s.safety.min_standoff,
                           max_tilt_deg=s.safety.max_tilt_deg),
