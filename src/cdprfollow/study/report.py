@@ -392,13 +392,14 @@ def motion_tables(m: dict[str, Any]) -> list[Table]:
             ("tilt deviation off the creases: RMS / max (°)" if crease else
              "tilt deviation: RMS / max (°)",
              f"{_fmt(_get(tilt, 'rms_deg'))} / {_fmt(_get(tilt, 'max_deg'))}", "—",
-             f"true; floor {_fmt(_get(mo, 'tilt', 'floor_deg'))}°"),
+             f"true, against the plane of the noiseless readings (at rest "
+             f"{_fmt(_get(mo, 'tilt', 'floor_deg'))}° from the surface's normal)"),
         ]
         if crease:
             rows.append(("tilt deviation at the creases: RMS / max (°)",
                          f"{_fmt(_get(mo, 'tilt', 'at_creases', 'rms_deg'))} / "
                          f"{_fmt(_get(mo, 'tilt', 'at_creases', 'max_deg'))}", "—",
-                         "true; the normal under the platform jumps there"))
+                         "true; the readings straddle the crease there"))
         tables.append(Table(
             "While moving, above this run's floor",
             "Deviations from the run's own floor while the path runs: true (true beams on "
