@@ -143,6 +143,12 @@ def mp_tag_mounting(s: Scenario) -> np.ndarray:
     return spatial.make_pose(r, s.tags.mp_position)
 
 
+SETTLING_FLOOR_SIGMAS = 4.0
+"""The settling band is never narrower than this many σ of one reading: the largest of three
+beams' noise leaves ±4σ on about 2 of 10 000 ticks, ±2σ (2 % of a 20 mm initial error) on
+one tick in eight."""
+
+
 def controller_config(s: Scenario) -> ControllerConfig:
     """The controller's configuration from the scenario."""
     return ControllerConfig(
@@ -694,6 +700,8 @@ def _build_experiment(s: Scenario) -> Experiment:
                   camera_latency=s.camera.latency)
     settings = MetricSettings(desired_distance=s.task.desired_distance,
                               settling_band=s.task.settling_band,
+                              settling_floor=SETTLING_FLOOR_SIGMAS * math.hypot(
+                                  s.sensors.noise_std, s.sensors.quantum / math.sqrt(12.0)),
                               path_start_time=s.trajectory.start_time,
                               creases=crossed_creases(s, surface),
                               sensor_positions=tuple(tuple(map(float, p)) for p in positions),

@@ -4,7 +4,8 @@ Definitions (every "final" value is the mean over the last ``final_window`` seco
 
 * ``settling_time_s`` — main task on the first plane: from the first controlled tick until
   max_i |e1_i| (measured, as the paper's Fig. 6) last leaves the band ``settling_band`` ×
-  its initial value, before the path starts. The designed value is the scenario's
+  its initial value (never narrower than ``settling_floor``, 4σ of a reading: below it the
+  noise alone leaves the band), before the path starts. The designed value is the scenario's
   ``task.settling_time`` (λ1 = ln(1/band)/τ).
 * ``final_distance_error_mm`` — eq. (26)'s idea against ground truth: the true per-beam
   distances on the true surface (no noise, no calibration offset), averaged, minus s*.
@@ -86,6 +87,10 @@ class MetricSettings:
     final_window: float = 1.0
     steady_window: float = 5.0
     reconvergence_band: float = 1e-3
+    settling_floor: float = 0.0
+    """The settling band never narrower than this (m): a band below the readings' noise would
+    be left by noise alone, however settled the platform (with a small initial error, 2 % of
+    it is a fraction of a reading's σ). The scenario sets 4σ of a reading."""
     creases: tuple[float, ...] = ()
     """y_w (m) of each crease line (along x_w) that the planned path crosses."""
     sensor_positions: tuple[tuple[float, ...], ...] = ()
@@ -289,18 +294,19 @@ def _compute_metrics(log: RunLog, sensors: DistanceSensorArray, surface: Surface
     # settling on the first plane
     settling = float("nan")
     t_settled = float("nan")
+    band = float("nan")
     if active.any():
         i0 = int(np.argmax(active))
         before = (t < settings.path_start_time) & active
-        band = settings.settling_band * e1max[i0]
+        band = max(settings.settling_band * float(e1max[i0]), settings.settling_floor)
         outside = np.nonzero(before & (e1max > band))[0]
         last_out = outside[-1] if outside.size else i0
         t_settled = float(t[min(last_out + 1, len(t) - 1)])
         settling = t_settled - float(t[i0])
     out["settling_time_s"] = settling
     out["settling_band"] = settings.settling_band
-    out["settling_band_mm"] = float(settings.settling_band * e1max[int(np.argmax(active))] * 1e3) \
-        if active.any() else float("nan")
+    out["settling_band_mm"] = band * 1e3
+    out["settling_floor_mm"] = settings.settling_floor * 1e3
 
     # final values and floors
     final_pose = log.array()[-1]

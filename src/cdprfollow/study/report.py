@@ -133,7 +133,10 @@ def comparison_rows(m: dict[str, Any]) -> list[tuple[str, str, str, str]]:
     rows = [
         ("settling time on the plane (s)", _fmt(m["settling_time_s"]), _fmt(p["settling_time_s"]),
          f"designed in (λ1 chosen for it); band {m['settling_band_mm']:.1f} mm "
-         f"({m['settling_band']:.0%} of the initial error)"),
+         + (f"({m['settling_band']:.0%} of the initial error)"
+            if m["settling_band_mm"] > m.get("settling_floor_mm", 0.0) else
+            f"(the readings' noise floor, 4σ; {m['settling_band']:.0%} of the initial error "
+            f"would be narrower)")),
         ("final distance error e_dist (mm)", _fmt(m["final_distance_error_mm"]),
          _fmt(p["final_distance_error_mm"]),
          "the sensing floor (any law that zeroes e1 ends there); truth, mean of beams − s*"),

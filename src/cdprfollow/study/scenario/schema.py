@@ -378,7 +378,8 @@ class TaskConfig:
                               "settling band: λ1 = ln(1/band)/settling_time", "paper",
                               minimum=0.0, exclusive_minimum=True)
     settling_band: float = _f(0.02, "1", "settling band, a fraction of the initial error (2 % "
-                              "of ≈ 55 mm ≈ 1.1 mm, five times the reading noise)", "chosen",
+                              "of ≈ 55 mm ≈ 1.1 mm, five times the reading noise); the metric "
+                              "never takes it narrower than 4σ of a reading", "chosen",
                               minimum=0.0, exclusive_minimum=True, maximum=0.5)
     gain_ratio: float = _f(1.0, "1", "r_λ = λ2/λ1 (eq. 23); at most 100 (a pose task 100× "
                            "faster than the distance task would no longer be secondary)",
