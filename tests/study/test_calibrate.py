@@ -15,6 +15,7 @@ from cdprfollow.errors import ScenarioError
 from cdprfollow.model import spatial
 from cdprfollow.sim.sensors.camera import StatisticalCamera
 from cdprfollow.study.build import build_experiment
+from cdprfollow.study.experiment import run_experiment
 from cdprfollow.study.calibrate import (SimulationBackend, calibrate_hand_eye, calibrate_sensors,
                                         calibrated_floors, hand_eye_poses, sensor_poses)
 from cdprfollow.study.scenario import load_scenario
@@ -142,3 +143,25 @@ def test_the_controller_applies_every_block_of_the_file(tmp_path):
     assert np.allclose(result.platform_pose, detection @ spatial.se3_inv(mount), atol=1e-12)
     # e1 = corrected reading − s*: the offsets were subtracted
     assert np.allclose(result.e1, -np.array([0.001, -0.002, 0.0005]), atol=1e-12)
+
+
+def test_the_motion_metrics_take_the_calibrated_offsets_out(tmp_path):
+    """A calibration file with the sensors' true offsets: the controller holds the true
+    distances at s*, so each beam's floor is s* itself; the motion metrics must measure the
+    deviations against that floor, not against s* minus the offsets it has taken out."""
+    s = load_scenario("acrobot", ("simulation.duration=12", "trajectory.start_time=8"))
+    offsets = build_experiment(s).world.sensors.calibration_offsets
+    out = tmp_path / "cal.json"
+    assert main(["-q", "calibrate", "sensors", "--out", str(out), "--samples", "3"]) == 0
+    data = json.loads(out.read_text())
+    data["sensors"]["offsets_m"] = [float(o) for o in offsets]
+    out.write_text(json.dumps(data))
+    cal = run_experiment(dataclasses.replace(s, calibration=CalibrationConfig(str(out))), None,
+                         make_figures=False)
+    dev = cal.metrics["motion"]["true"]
+    # on the floor before the crease each beam holds its floor to within the noise (0.2 mm
+    # a reading; 1 mm is 5σ), where the uncorrected offsets would show as they are
+    assert float(np.max(np.abs(offsets))) * 1e3 > 2.0
+    for i in range(3):
+        assert dev[f"beam_{i + 1}"]["segments"]["approach"]["max_mm"] < 1.0
+    assert cal.metrics["motion"]["tilt"]["off_creases"]["rms_deg"] < 0.5

@@ -404,7 +404,10 @@ def _compute_metrics(log: RunLog, sensors: DistanceSensorArray, surface: Surface
             continue  # not applicable: the path crosses no crease
         if not np.isfinite(out[name]) and name not in why:
             why[name] = generic.get(name, "not finite")
-    out["motion"] = motion_metrics(log, sensors.calibration_offsets, surface, settings,
+    residual = sensors.calibration_offsets  # what the controller does not subtract
+    if settings.distance_correction:
+        residual = residual - np.asarray(settings.distance_correction, dtype=float)
+    out["motion"] = motion_metrics(log, residual, surface, settings,
                                    floor_pose if np.isfinite(floor_o) else None,
                                    sensor_positions=np.asarray(sensors.positions),
                                    sensor_axis=tuple(map(float, sensors.axis)),
