@@ -138,20 +138,16 @@ class PreviewConfig:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0.0):
                 raise ModelError(f"PreviewConfig.{name}: expected a finite number > 0, "
                                  f"got {v!r}")
-        k1 = self.change_single_sigmas
-        if k1 is not None and not (isinstance(k1, (int, float)) and math.isfinite(k1)
-                                   and k1 > 0.0):
-            raise ModelError(f"PreviewConfig.change_single_sigmas: expected None or a finite "
-                             f"number > 0, got {k1!r}")
+        for name in ("change_single_sigmas", "leading_window"):  # optional
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v)
+                                      and v > 0.0):
+                raise ModelError(f"PreviewConfig.{name}: expected None or a finite number > 0, "
+                                 f"got {v!r}")
         ec = self.echo_cone
         if ec is not None and not (isinstance(ec, (int, float)) and 0.0 < ec < math.pi / 2):
             raise ModelError(f"PreviewConfig.echo_cone: expected None or a half-angle in "
                              f"(0, π/2) rad, got {ec!r}")
-        lw = self.leading_window
-        if lw is not None and not (isinstance(lw, (int, float)) and math.isfinite(lw)
-                                   and lw > 0.0):
-            raise ModelError(f"PreviewConfig.leading_window: expected None or a finite number "
-                             f"> 0 (m), got {lw!r}")
         if self.leading_degree not in (None, 1, 2):
             raise ModelError(f"PreviewConfig.leading_degree: expected None, 1 or 2, got "
                              f"{self.leading_degree!r}")
