@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cdprfollow.model import spatial
-from cdprfollow.model.cdpr import Cdpr, vertex_tension_margins
+from cdprfollow.model.cdpr import Cdpr, TensionFeasibility, vertex_tension_margins
 from cdprfollow.errors import InfeasibleError, ModelError
 
 
@@ -45,6 +45,34 @@ def line_waypoints(start: np.ndarray, goal: np.ndarray, spacing: float) -> np.nd
     length = float(np.linalg.norm(goal - start))
     k = max(1, math.ceil(length / spacing))
     return start + np.linspace(0.0, 1.0, k + 1)[:, None] * (goal - start)
+
+
+def _first_infeasible(robot: Cdpr, poses: list[np.ndarray], tension_margin: float
+                      ) -> tuple[float, tuple[int, TensionFeasibility] | None]:
+    """The worst tension margin (N) over ``poses`` up to the first infeasible one, and that
+    pose's index and :meth:`~cdprfollow.model.cdpr.Cdpr.tension_feasibility` result (None:
+    all feasible). Every pose at once by vertex enumeration; the LP only where that cannot decide
+    or finds the margin short."""
+    fast = vertex_tension_margins(np.array([robot.jacobian(T) for T in poses]),
+                                  np.array([robot.gravity_wrench(T) for T in poses]),
+                                  robot.tension_min, robot.tension_max)
+    margins = fast[0] if fast is not None else np.full(len(poses), np.nan)
+    worst = math.inf
+    for index, pose in enumerate(poses):
+        if math.isfinite(margins[index]) and margins[index] >= tension_margin - 1e-9:
+            worst = min(worst, float(margins[index]))
+            continue
+        res = robot.tension_feasibility(pose, margin=tension_margin)
+        worst = min(worst, res.margin)
+        if not res.feasible:
+            return worst, (index, res)
+    return worst, None
+
+
+def _shortfall(margin: float, required: float) -> str:
+    """What an infeasible pose lacks, in words."""
+    return ("no balancing tensions (singular pose)" if not math.isfinite(margin)
+            else f"best margin {margin:.2f} N < {required:g} N")
 
 
 def check_line(robot: Cdpr, start: np.ndarray, goal: np.ndarray, rotation: np.ndarray, *,
@@ -76,33 +104,21 @@ def check_line(robot: Cdpr, start: np.ndarray, goal: np.ndarray, rotation: np.nd
         offsets += [sign * position_margin * axis for axis in np.eye(3) for sign in (1.0, -1.0)]
     points = line_waypoints(start, goal, spacing)
     poses = [spatial.make_pose(rotation, p + d) for p in points for d in offsets]
-    # every pose at once by vertex enumeration; the LP only where it cannot decide or fails
-    fast = vertex_tension_margins(np.array([robot.jacobian(T) for T in poses]),
-                                  np.array([robot.gravity_wrench(T) for T in poses]),
-                                  robot.tension_min, robot.tension_max)
-    margins = fast[0] if fast is not None else np.full(len(poses), np.nan)
-    worst = math.inf
-    checked = 0
-    for index, pose in enumerate(poses):
+    worst, failed = _first_infeasible(robot, poses, tension_margin)
+    checked = len(poses) if failed is None else failed[0] + 1
+    if failed is not None:
+        index, res = failed
         k, j = divmod(index, len(offsets))
         d = offsets[j]
-        checked += 1
-        if math.isfinite(margins[index]) and margins[index] >= tension_margin - 1e-9:
-            worst = min(worst, float(margins[index]))
-            continue
-        res = robot.tension_feasibility(pose, margin=tension_margin)
-        worst = min(worst, res.margin)
-        if not res.feasible:
-            p = points[k]
-            cables = _binding_cables(robot, res.tensions, res.margin)
-            where = "" if not d.any() else (f" displaced by ({d[0] * 1e3:+.0f}, "
-                                             f"{d[1] * 1e3:+.0f}, {d[2] * 1e3:+.0f}) mm")
-            margin = ("no balancing tensions (singular pose)" if not math.isfinite(res.margin)
-                      else f"best margin {res.margin:.2f} N < {tension_margin:g} N")
-            return PreflightResult(
-                False, worst, checked,
-                f"waypoint {k + 1} of {len(points)} at ({p[0]:.3f}, {p[1]:.3f}, "
-                f"{p[2]:.3f}) m{where}: {margin}; binding cables {cables}")
+        p = points[k]
+        cables = _binding_cables(robot, res.tensions, res.margin)
+        where = "" if not d.any() else (f" displaced by ({d[0] * 1e3:+.0f}, "
+                                         f"{d[1] * 1e3:+.0f}, {d[2] * 1e3:+.0f}) mm")
+        margin = _shortfall(res.margin, tension_margin)
+        return PreflightResult(
+            False, worst, checked,
+            f"waypoint {k + 1} of {len(points)} at ({p[0]:.3f}, {p[1]:.3f}, "
+            f"{p[2]:.3f}) m{where}: {margin}; binding cables {cables}")
     return PreflightResult(True, worst, checked,
                            f"{len(points)} waypoints × {len(offsets)} poses feasible, worst "
                            f"margin {worst:.2f} N (required {tension_margin:g} N, position "
@@ -208,27 +224,17 @@ def check_orientations(robot: Cdpr, start: np.ndarray, goal: np.ndarray,
                     for j, r in enumerate(rotations) for label, tilt in tilts]
     points = line_waypoints(start, goal, spacing)
     poses = [spatial.make_pose(r, p) for p in points for _, r in orientations]
-    fast = vertex_tension_margins(np.array([robot.jacobian(T) for T in poses]),
-                                  np.array([robot.gravity_wrench(T) for T in poses]),
-                                  robot.tension_min, robot.tension_max)
-    margins = fast[0] if fast is not None else np.full(len(poses), np.nan)
-    worst = math.inf
-    for index, pose in enumerate(poses):
-        if math.isfinite(margins[index]) and margins[index] >= tension_margin - 1e-9:
-            worst = min(worst, float(margins[index]))
-            continue
-        res = robot.tension_feasibility(pose, margin=tension_margin)
-        worst = min(worst, res.margin)
-        if not res.feasible:
-            k, j = divmod(index, len(orientations))
-            p = points[k]
-            margin = ("no balancing tensions (singular pose)" if not math.isfinite(res.margin)
-                      else f"best margin {res.margin:.2f} N < {tension_margin:g} N")
-            return PreflightResult(
-                False, worst, len(poses),
-                f"waypoint {k + 1} of {len(points)} at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m "
-                f"at {orientations[j][0]}: {margin}; binding cables "
-                f"{_binding_cables(robot, res.tensions, res.margin)}")
+    worst, failed = _first_infeasible(robot, poses, tension_margin)
+    if failed is not None:
+        index, res = failed
+        k, j = divmod(index, len(orientations))
+        p = points[k]
+        margin = _shortfall(res.margin, tension_margin)
+        return PreflightResult(
+            False, worst, len(poses),
+            f"waypoint {k + 1} of {len(points)} at ({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m "
+            f"at {orientations[j][0]}: {margin}; binding cables "
+            f"{_binding_cables(robot, res.tensions, res.margin)}")
     return PreflightResult(True, worst, len(poses),
                            f"{len(points)} waypoints × {len(orientations)} orientations "
                            f"feasible, worst margin {worst:.2f} N (required "
