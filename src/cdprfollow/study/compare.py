@@ -174,6 +174,10 @@ def comparison_figure(rows: list[dict[str, Any]], laws: Sequence[str], path: Pat
                       label="median" if i == 0 else None)
             drawn = True
         ax.set_xticks(x, laws)
+        if len(laws) > 4:  # long names side by side overlap: slant them
+            ax.tick_params(axis="x", labelrotation=25)
+            for t in ax.get_xticklabels():
+                t.set_horizontalalignment("right")
         ax.set_xlim(-0.6, len(laws) - 0.4)
         ax.set_xlabel("fusion law (task.law)")
         ax.set_ylabel(f"{unit} (log scale)", fontsize=9)
