@@ -547,3 +547,53 @@ def test_the_watchdog_shapes_with_the_same_limits(prev: list[float], target: lis
     wd.output = p.copy()
     out, _ = wd.step(t, healthy=True)
     np.testing.assert_array_equal(out, limit_step(p, control.saturate(t, bound)[0], 0.1)[0])
+
+
+# -- regulated_error_for: the main task's rates through another Jacobian ------------------------
+
+
+def _affine_gpm(j1, j2, e2, lam, ratio):
+    return lambda r: control.gpm_velocity(j1, r, j2, e2, lam, ratio)
+
+
+@given(seeds, st.floats(0.05, 5.0), st.floats(0.05, 20.0), st.floats(0.0, 0.5))
+@PROPS
+def test_regulated_error_gives_the_rate_through_the_true_jacobian(seed: int, lam: float,
+                                                                   ratio: float,
+                                                                   change: float) -> None:
+    """J l̇(r) = −λ1 e for a J that differs from the law's J1 (rows turned and rescaled, as
+    the interaction matrix of a ramp differs from eq. 4's), whatever e2."""
+    rng = np.random.default_rng(seed)
+    j1, e1, j2, e2 = random_problem(rng)
+    j_true = j1 @ (np.eye(8) + change * rng.normal(size=(8, 8)) / np.sqrt(8))
+    law = _affine_gpm(j1, j2, e2, lam, ratio)
+    try:
+        r = control.regulated_error_for(law, j_true, e1, lam)
+    except ModelError:  # J M singular: a random J may not reach every error
+        return
+    out = law(r)
+    tol = 1e-7 * (np.linalg.norm(j_true, 2) * np.linalg.norm(out) + lam * np.linalg.norm(e1))
+    assert np.linalg.norm(j_true @ out + lam * e1) <= tol
+
+
+@given(seeds)
+@PROPS
+def test_regulated_error_is_the_error_when_the_jacobian_is_the_laws(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    j1, e1, j2, e2 = random_problem(rng)
+    r = control.regulated_error_for(_affine_gpm(j1, j2, e2, 0.7, 1.3), j1, e1, 0.7)
+    np.testing.assert_allclose(r, e1, rtol=0, atol=1e-9 * np.abs(e1).max())
+
+
+def test_regulated_error_refuses_a_jacobian_the_law_cannot_reach() -> None:
+    rng = np.random.default_rng(3)
+    j1, e1, j2, e2 = random_problem(rng)
+    law = _affine_gpm(j1, j2, e2, 1.0, 1.0)
+    flat = j1.copy()
+    flat[2] = flat[1]                    # two identical rows: one error is out of reach
+    with pytest.raises(ModelError, match="singular"):
+        control.regulated_error_for(law, flat, e1, 1.0)
+    with pytest.raises(ModelError, match="shape"):
+        control.regulated_error_for(law, j1[:2], e1, 1.0)
+    with pytest.raises(ModelError, match="lambda1"):
+        control.regulated_error_for(law, j1, e1, 0.0)

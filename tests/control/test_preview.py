@@ -117,9 +117,10 @@ def test_the_law_is_registered() -> None:
 
 # -- closed loop ---------------------------------------------------------------------------------
 
-def _moving_deviations(result) -> tuple[float, float]:
+def _moving_deviations(result) -> tuple[float, float, float]:
     """(max |mean-of-beams deviation from its floor| while moving (mm), RMS of the tilt
-    deviation from its floor off the creases (deg)), as docs/studies/motion_routes.py."""
+    deviation from its floor off the creases (deg), max |leading beam's deviation| while
+    moving (mm)), as docs/studies/motion_routes.py."""
     from cdprfollow.control.tasks import estimate_plane
     from cdprfollow.sim.record import PHASES
     log, world = result.log, result.experiment.world
@@ -130,6 +131,7 @@ def _moving_deviations(result) -> tuple[float, float]:
     dev = strue + off - ms.desired_distance
     moving = (log["phase"] == PHASES["path"]) & np.isfinite(dev).all(axis=1)
     mean_max = float(np.max(np.abs(dev[moving].mean(axis=1))) * 1e3)
+    lead_max = float(np.max(np.abs(dev[moving, 0])) * 1e3)   # sensor 1 leads along +y_w
     q = [log[f"true_q{k}"] for k in "wxyz"]
     w, x, y, z = q
     row = np.column_stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)])
@@ -137,7 +139,7 @@ def _moving_deviations(result) -> tuple[float, float]:
     clear = moving & ~np.any(np.abs(ys - ms.creases[0]) <= 0.1, axis=1)
     tilts = [np.arccos(estimate_plane(pos, strue[k] + off, beam="normal")[0][2])
              for k in np.flatnonzero(clear)]
-    return mean_max, float(np.degrees(np.sqrt(np.mean(np.square(tilts)))))
+    return mean_max, float(np.degrees(np.sqrt(np.mean(np.square(tilts))))), lead_max
 
 
 def _run(law: str):
@@ -147,22 +149,86 @@ def _run(law: str):
                           make_figures=False)
 
 
-def test_preview_follows_the_crease_and_the_panel_better_than_gpm(monkeypatch) -> None:
+def test_preview_follows_the_crease_and_the_panel_better_than_gpm() -> None:
     """Default scene, seed 0 (docs/studies.md, "Following while moving: routes"): gpm's
-    mean-of-beams deviation at the crease is 3.54 mm and its tilt deviation off the creases
-    1.16° RMS (the curvature lag on the panel); gpm-preview's stay below 3.0 mm (2.5 mm median
-    over seeds 0–4, the readings' noise moves it by ±0.3 mm) and 0.5° (0.15° median). With
-    the feed-forward zeroed both bounds fail (next test)."""
-    mean_max, tilt_rms = _moving_deviations(_run("gpm-preview"))
-    assert mean_max < 3.0
+    mean-of-beams deviation at the crease is 3.54 mm, its tilt deviation off the creases
+    1.16° RMS (the curvature lag on the panel) and its leading beam's peak 13 mm;
+    gpm-preview's are 2.0 mm, 0.16° and 3.2 mm (the readings' noise moves the first by
+    ±0.4 mm over seeds, the last by ±0.4 mm). Without the map's slopes every bound fails, and
+    without the map's interaction matrix the leading beam's (next tests)."""
+    mean_max, tilt_rms, lead_max = _moving_deviations(_run("gpm-preview"))
+    assert mean_max < 2.5
     assert tilt_rms < 0.5
+    assert lead_max < 6.0
 
 
-def test_the_closed_loop_bounds_fail_without_the_feedforward(monkeypatch) -> None:
-    monkeypatch.setattr(preview, "feedforward_rates",
-                        lambda slopes, *args: np.zeros(np.shape(slopes)))
-    mean_max, tilt_rms = _moving_deviations(_run("gpm-preview"))
-    assert mean_max > 3.0 and tilt_rms > 0.5
+def test_the_closed_loop_bounds_fail_without_the_map(monkeypatch) -> None:
+    monkeypatch.setattr(preview.PreviewModel, "slopes",
+                        lambda self, distances, direction: np.full(np.shape(distances), np.nan))
+    mean_max, tilt_rms, lead_max = _moving_deviations(_run("gpm-preview"))
+    assert mean_max > 2.5 and tilt_rms > 0.5 and lead_max > 6.0
+
+
+def test_the_leading_beam_needs_the_maps_interaction_matrix(monkeypatch) -> None:
+    """With eq. (4) and the feed-forward ė1* instead (``map_interaction=False``), the leading
+    beam peaks at 6.9 mm: pitching the platform onto the ramp does not lift its reading as
+    eq. (4) assumes (tests/control/test_tasks.py), so a third of the rise is delivered."""
+    from cdprfollow.control import controller
+    monkeypatch.setattr(controller, "PreviewConfig",
+                        lambda: PreviewConfig(map_interaction=False))
+    _, _, lead_max = _moving_deviations(_run("gpm-preview"))
+    assert lead_max > 6.0
+
+
+def test_beam_normals_turn_z_p_to_the_slope_along_the_path() -> None:
+    """A platform pitched by β about x_w over the slopes g along +y_w: each normal is
+    ᵖR_w (g d, −1)/√(1 + g²) when the platform has no tilt across the path; a NaN slope
+    gives z_p (eq. 4's row)."""
+    beta = np.radians(7.0)
+    rot = spatial.rotation_about([1.0, 0.0, 0.0], beta) @ np.diag([1.0, -1.0, -1.0])
+    g = np.array([0.0, np.tan(np.radians(25.0)), np.nan])
+    got = preview.beam_normals(g, np.array([0.0, 1.0]), rot)
+    for i in range(2):
+        world = np.array([0.0, g[i], -1.0]) / np.sqrt(1.0 + g[i] ** 2)
+        np.testing.assert_allclose(got[i], rot.T @ world, atol=1e-15)
+    np.testing.assert_array_equal(got[2], [0.0, 0.0, 1.0])
+    # across the path the platform's own tilt is kept: a roll about y_w stays in the normal
+    roll = spatial.rotation_about([0.0, 1.0, 0.0], 0.1) @ rot
+    n = preview.beam_normals(np.zeros(1), np.array([0.0, 1.0]), roll)[0]
+    assert abs((roll @ n)[0] - roll[0, 2]) < 1e-15
+
+
+def test_echo_refit_recovers_a_ramp_read_by_a_turning_cone() -> None:
+    """A platform that pitches from 0 to 12° while it moves over a 25° ramp, read by a 4° cone
+    (the nearest echo along the edge ray): the points placed along the beam axis give a
+    slope that is wrong; placed on the echo rays of the fitted line, the fit is the ramp's."""
+    from cdprfollow.model.robots import acrobot
+    robot = acrobot()
+    layout = np.array([[0.0, -0.07, 0.0], [0.0606, 0.035, 0.0], [-0.0606, 0.035, 0.0]])
+    cone, g = np.radians(4.0), np.tan(np.radians(25.0))
+    normal = np.array([0.0, g, -1.0]) / np.sqrt(1.0 + g * g)     # into the ramp z = g·y
+    result = {}
+    for iterations in (0, 3):
+        model = preview.PreviewModel(robot, layout, PreviewConfig(echo_iterations=iterations))
+        for k in range(30):
+            t, y = 0.1 * k, 0.45 + 0.004 * k
+            pitch = np.radians(12.0) * k / 29
+            pose = spatial.make_pose(spatial.rotation_about([1.0, 0.0, 0.0], -pitch)
+                                     @ np.diag([1.0, -1.0, -1.0]), [0.6, y, 0.45 + g * y])
+            origins = pose[:3, 3] + layout @ pose[:3, :3].T
+            theta = np.arccos(normal @ pose[:3, 2])
+            s = ((np.array([0.0, 0.0, g * 0.0]) - origins) @ normal
+                 / np.cos(max(theta - cone, 0.0)))
+            lengths, _ = robot.inverse_kinematics(pose)
+            model.observe(t, s, np.ones(3, dtype=bool), np.full(3, t), lengths, None, pose)
+        result[iterations] = model.slopes(s, np.array([0.0, 1.0]))
+    assert np.abs(result[0] - g).max() > 0.02
+    np.testing.assert_allclose(result[3], g, atol=2e-3)
+
+
+def test_echo_iterations_must_be_a_count() -> None:
+    with pytest.raises(Exception, match="echo_iterations"):
+        PreviewConfig(echo_iterations=-1)
 
 
 def _level(y: float, z: float = 0.25) -> np.ndarray:

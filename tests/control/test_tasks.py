@@ -452,3 +452,75 @@ def test_pose_task_compute_matches_fd_and_adds_the_feedforward_on_the_path(seed:
     assert isinstance(off, TaskValue)
     with pytest.raises(ModelError, match="feedforward_gain"):
         PoseTask(feedforward_gain=0.0)
+
+
+# -- DistanceTask: the nearest echo in a cone ----------------------------------------------------
+
+
+def cone_distances(pose, positions, axis, point_w, normal_w, cone):
+    """The nearest echo within a cone of half-angle ``cone`` about each beam axis, from a plane:
+    the perpendicular distance while the plane's tilt against the beam θ ≤ α, else the
+    distance along the cone's edge ray, s⊥ / cos(θ − α) (as sim/sensors/distance.py)."""
+    r, t = pose[:3, :3], pose[:3, 3]
+    origins = positions @ r.T + t
+    gap = (point_w - origins) @ normal_w
+    theta = np.arccos(np.clip(normal_w @ (r @ axis), -1.0, 1.0))
+    return gap / np.cos(np.maximum(theta - cone, 0.0))
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("cone_deg", [4.0, 10.0])
+def test_cone_model_matches_fd_on_both_sides_of_the_cone(seed: int, cone_deg: float) -> None:
+    """Tilts from 0 to 0.5 rad: within the cone (the normal model) and past it (the edge ray,
+    whose direction turns with the platform: the envelope theorem makes the fixed-ray rate
+    exact)."""
+    rng = np.random.default_rng(seed)
+    cone = np.radians(cone_deg)
+    positions = SENSORS + rng.normal(size=(3, 3)) * [0.01, 0.01, 0.005]
+    pose, point_w, normal_w = plane_setup(rng, tilt=0.5 if seed % 2 else 0.04)
+    axis = np.array([0.0, 0.0, 1.0])
+    dist = lambda t: cone_distances(t, positions, axis, point_w, normal_w, cone)
+    s = dist(pose)
+    normals = np.tile(pose[:3, :3].T @ normal_w, (3, 1))
+    got = distance_interaction_matrix(positions, normals, s, axis, beam="normal", cone=cone)
+    np.testing.assert_allclose(got, fd_jacobian(dist, pose), atol=FD_TOL)
+
+
+def test_cone_model_is_the_normal_model_within_the_cone_and_not_past_it() -> None:
+    # A ramp rising ahead of sensor 0 (x_p = 0.06 m): its normal into the surface turned from
+    # z_p towards x_p.
+    n_in = sp.rotation_about([0.0, 1.0, 0.0], np.radians(3.0)) @ np.array([0.0, 0.0, 1.0])
+    n_out = sp.rotation_about([0.0, 1.0, 0.0], np.radians(25.0)) @ np.array([0.0, 0.0, 1.0])
+    s = np.array([0.2, 0.21, 0.19])
+    cone = np.radians(4.0)
+    for n, same in ((n_in, True), (n_out, False)):
+        normal = distance_interaction_matrix(SENSORS, n, s, beam="normal")
+        coned = distance_interaction_matrix(SENSORS, n, s, beam="normal", cone=cone)
+        assert np.allclose(normal, coned, atol=1e-15) == same
+    # Past the cone the lever s·e dominates the rotation term of the leading beam: over a
+    # 25° ramp, pitching does not lift the reading as eq. (4) says (opposite signs here).
+    coned = distance_interaction_matrix(SENSORS, n_out, s, beam="normal", cone=cone)
+    eq4 = DistanceTask(SENSORS).interaction_matrix()
+    assert coned[0, 4] * eq4[0, 4] < 0.0
+
+
+def test_nearest_echo_rays_clamp_the_normal_into_the_cone() -> None:
+    from cdprfollow.control.tasks import nearest_echo_rays
+    axis = np.array([0.0, 0.0, 1.0])
+    cone = np.radians(4.0)
+    near = sp.rotation_about([0.0, 1.0, 0.0], np.radians(2.0)) @ axis
+    far = sp.rotation_about([0.0, 1.0, 0.0], np.radians(20.0)) @ axis
+    np.testing.assert_allclose(nearest_echo_rays(axis, near, cone), near)
+    edge = nearest_echo_rays(axis, far, cone)
+    np.testing.assert_allclose(edge, sp.rotation_about([0.0, 1.0, 0.0], cone) @ axis,
+                               atol=1e-15)
+    rays = nearest_echo_rays(np.tile(axis, (2, 1)), np.vstack((near, far)), cone)
+    np.testing.assert_allclose(rays, np.vstack((near, edge)))
+
+
+def test_cone_model_input_checks() -> None:
+    n = np.array([0.0, 0.0, 1.0])
+    with pytest.raises(ModelError, match="cone"):
+        distance_interaction_matrix(SENSORS, n, np.full(3, 0.2), beam="normal", cone=2.0)
+    with pytest.raises(ModelError, match="distances"):
+        distance_interaction_matrix(SENSORS, n, beam="normal", cone=0.07)

@@ -15,8 +15,8 @@ rate limit), :mod:`~cdprfollow.control.estimate` (the per-tick estimate the task
 
 from cdprfollow.control.batch import gpm_velocity_batch
 from cdprfollow.control.laws import (DEFAULT_RTOL, classic_gpm_velocity, gpm_velocity,
-                                     stack_of_tasks, truncated_pinv)
+                                     regulated_error_for, stack_of_tasks, truncated_pinv)
 from cdprfollow.control.limits import rate_limit, saturate
 
 __all__ = ["DEFAULT_RTOL", "classic_gpm_velocity", "gpm_velocity", "gpm_velocity_batch",
-           "rate_limit", "saturate", "stack_of_tasks", "truncated_pinv"]
+           "rate_limit", "regulated_error_for", "saturate", "stack_of_tasks", "truncated_pinv"]

@@ -48,7 +48,7 @@ from cdprfollow.control import baselines
 from cdprfollow.control import laws as control
 from cdprfollow.control.camera_gate import CameraGate, CameraGateConfig
 from cdprfollow.control.estimate import Estimate, build_estimate
-from cdprfollow.control.fusion import LAW_NAMES, LawContext, get_law
+from cdprfollow.control.fusion import LAW_NAMES, FusionLaw, LawContext, get_law
 from cdprfollow.control.guard import GuardConfig, StandoffGuard
 from cdprfollow.control.homing import HomingConfig, TensionHoming
 from cdprfollow.control.limits import limit_step, saturate
@@ -56,7 +56,8 @@ from cdprfollow.control.monitoring import DistanceMonitor, FaultEvent, HeldInput
 from cdprfollow.control.preflight import (PreflightResult, check_line, check_orientations,
                                           check_path, combine)
 from cdprfollow.control.preview import PreviewConfig, PreviewModel, encoder_estimate
-from cdprfollow.control.tasks import CentroidDistanceTask, DistanceTask, PoseTask, TaskValue
+from cdprfollow.control.tasks import (CentroidDistanceTask, DistanceTask, PoseTask, TaskValue,
+                                     distance_interaction_matrix)
 from cdprfollow.control.tension import TensionTask
 from cdprfollow.control.trajectory import (PathSpec, PathTrajectory, StraightLineTrajectory,
                                            Waypoint, target_pose_from_tag)
@@ -836,10 +837,8 @@ class SurfaceFollowingController:
             est = encoder_estimate(self.robot, self.config.rtol, est, self.preview.pose)
         primary = (self.centroid_task if lost else self.distance_task).compute(est)
         secondary = self.pose_task.compute(est)
-        if self.preview is not None and not lost and est.phase == "path":  # J1 l̇ = −λ1 e1 + ė1*
-            ff = self.preview.feedforward(est.distances, est.waypoint.velocity)
-            primary = TaskValue(primary.error, primary.jacobian,
-                                primary.regulated - ff / self.config.lambda1)
+        if self.preview is not None and not lost and est.phase == "path":
+            primary = self._preview_primary(est, primary, secondary, law)
         u = law.velocity(self._law_context, est, primary, secondary)
         tension = self.tension_task.compute(est) if self.tension_task is not None else None
         if tension is None or lost:
@@ -848,6 +847,35 @@ class SurfaceFollowingController:
                                          -self.config.tension_gain * tension.error,
                                          rtol=self.config.rtol)
         return u, secondary.error, tension.error
+
+    def _preview_primary(self, est: Estimate, primary: TaskValue, secondary: TaskValue,
+                         law: FusionLaw) -> TaskValue:
+        """T1 of a preview law: its regulated error for the rates of the surface read so far.
+
+        With ``map_interaction``, J1 is the interaction matrix of the surface the map gives
+        under each beam (its normals, the cone's nearest echo) times Â⁺, and the regulated
+        error the one for which the law gives ``J1 l̇ = −λ1 e1`` on it
+        (:func:`~cdprfollow.control.laws.regulated_error_for`); otherwise, or where that
+        matrix cannot be used, ``J1 l̇ = −λ1 e1 + ė1*`` with eq. (4) and the feed-forward.
+        """
+        assert self.preview is not None and est.waypoint is not None
+        lam = self.config.lambda1
+        ff = self.preview.feedforward(est.distances, est.waypoint.velocity)
+        normals = self.preview.normals() if self.preview.config.map_interaction else None
+        if normals is not None:
+            try:
+                l1 = distance_interaction_matrix(self.sensor_positions, normals, est.distances,
+                                                 self.distance_task.sensor_axis,
+                                                 self.config.beam, self.preview.config.echo_cone)
+                regulated = control.regulated_error_for(
+                    lambda r: law.velocity(self._law_context, est,
+                                           TaskValue(primary.error, primary.jacobian, r),
+                                           secondary),
+                    l1 @ est.a_pinv, primary.error, lam)
+                return TaskValue(primary.error, primary.jacobian, regulated)
+            except ModelError:
+                pass
+        return TaskValue(primary.error, primary.jacobian, primary.regulated - ff / lam)
 
     def _finish(self, u: np.ndarray, phase: Phase, e1: np.ndarray, e2: np.ndarray,
                 waypoint: Waypoint | None, pose: np.ndarray | None,

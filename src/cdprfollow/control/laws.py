@@ -9,7 +9,9 @@ rates) and task errors to a vector of m cable velocities l̇ (m/s):
 * :func:`stack_of_tasks` — the recursive N-task priority law of which eq. (22) is the
   two-task case;
 * :func:`kernel_task_velocity` — one more task of lower priority in a known kernel (the
-  controller's tension task in ker Âᵀ).
+  controller's tension task in ker Âᵀ);
+* :func:`regulated_error_for` — the main task's regulated error for which a law affine in it
+  gives a prescribed error rate through another Jacobian (``gpm-preview``'s exact reading rate).
 
 Elsewhere in :mod:`cdprfollow.control`: the same law for a stack of problems
 (:mod:`~cdprfollow.control.batch`), what bounds the command (:mod:`~cdprfollow.control.limits`:
@@ -27,7 +29,7 @@ which would square the condition number.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -377,3 +379,55 @@ def kernel_task_velocity(velocity: ArrayLike, basis: ArrayLike, J: ArrayLike,
         0, jn.shape[1] - rhs.shape[0])))), cond=rtol)
     z = sol[:jn.shape[1]] if info == 0 else np.zeros(jn.shape[1])
     return q + n_hat @ z
+
+
+def regulated_error_for(velocity: Callable[[Array], Array], jacobian: ArrayLike,
+                        error: ArrayLike, lambda1: float, *, rcond: float = 1e-9) -> Array:
+    """The regulated error r with ``J l̇(r) = −λ1 e`` for a law l̇ affine in r.
+
+    Eq. (24) is affine in the main task's regulated error r (``l̇(r) = M r + b``; b the
+    secondary task's part) and makes ``J1 l̇ = −λ1 r`` exactly for the J1 it is given. When the
+    readings' rates follow another Jacobian J (the interaction matrix of the surface the
+    sensors have read, not eq. (4)'s plane parallel to the platform), this r gives
+    ``J l̇(r) = −λ1 e``: the law's own structure kept (its null space, the secondary's term),
+    the main task's exponential decay (eq. 23) restored on the true rates. M and b come from
+    k + 1 evaluations of ``velocity`` (k = len(e)); ``r = (J M)⁻¹ (−λ1 e − J b)``, and
+    r = e where J equals the law's J1 (J M = −λ1 I, J b = 0).
+
+    Args:
+        velocity: r ↦ l̇ (m/s), (k,) ↦ (m,), affine (eq. 24 with everything but r fixed).
+        jacobian: J, (k, m): ė = J l̇.
+        error: e, (k,).
+        lambda1: λ1 (1/s), > 0.
+        rcond: J M is refused when its reciprocal condition number is below this.
+
+    Returns:
+        r, (k,).
+
+    Raises:
+        ModelError: shapes that disagree, a non-finite result, or J M singular (J cannot
+            reach every error through this law).
+    """
+    e = np.asarray(error, dtype=np.float64)
+    j = np.asarray(jacobian, dtype=np.float64)
+    lam = _gain("regulated_error_for", "lambda1", lambda1)
+    k = e.shape[0] if e.ndim == 1 else -1
+    if k < 1 or j.ndim != 2 or j.shape[0] != k:
+        raise ModelError(f"regulated_error_for: expected e of shape (k,) and J of shape (k, m), "
+                         f"got {e.shape} and {j.shape}")
+    b = np.asarray(velocity(np.zeros(k)), dtype=np.float64)
+    if b.shape != (j.shape[1],):
+        raise ModelError(f"regulated_error_for: the law returned shape {b.shape}, expected "
+                         f"({j.shape[1]},) (the columns of J)")
+    m = np.column_stack([np.asarray(velocity(col), dtype=np.float64) - b
+                         for col in np.eye(k)])
+    jm = j @ m
+    sv = np.linalg.svd(jm, compute_uv=False) if np.isfinite(jm).all() else np.zeros(k)
+    if not sv[-1] > rcond * sv[0]:
+        raise ModelError(f"regulated_error_for: J M is singular (σ_min/σ_max = "
+                         f"{sv[-1] / sv[0] if sv[0] > 0 else 0.0:.1e}); the law cannot reach "
+                         f"every error through J")
+    r: Array = np.linalg.solve(jm, -lam * e - j @ b).astype(np.float64)
+    if not np.isfinite(r).all():
+        raise ModelError("regulated_error_for: the regulated error is not finite")
+    return r

@@ -1,4 +1,4 @@
-"""Preview from the leading sensor: a local surface model and the feed-forward of ė1.
+"""Preview from the leading sensor: a local surface model, its interaction matrix and ė1*.
 
 The platform's relative motion is known precisely from the winch encoders (forward kinematics
 of the measured lengths, corrected for the cables' stretch under the measured tensions), so
@@ -6,7 +6,8 @@ every distance reading places a point of the surface in one encoder-tied frame F
 ``q = O_e S_i + s_i b``, with b the beam axis z_p in F_e. What the leading beam has read tells
 what the trailing beams will meet; what a beam read a moment ago tells the slope it is on.
 
-The law ``gpm-preview`` (docs/design.md §2) is eq. (24) with a feed-forward in the main task:
+The law ``gpm-preview`` (docs/design.md §2) with ``map_interaction = False`` (and wherever the
+map's interaction matrix below cannot be used) is eq. (24) with a feed-forward in the main task:
 ``J1 l̇ = −λ1 e1 + ė1*``, passed to the law as the regulated error ``e1 − ė1*/λ1``. The
 constant eq. (4) predicts that a motion of the platform parallel to itself (the part of the
 path the secondary task realises in ker J1) leaves the readings unchanged; for the
@@ -25,6 +26,21 @@ the ramp's rate (tests/control/test_preview.py). Where the surface is tilted aga
 platform by more than the ultrasonic cone's half-angle α (``echo_cone``), the nearest echo
 comes along the cone's edge ray, at incidence γ = |atan g_i − atan β| − α, and the reading
 changes 1/cos γ faster than the normal distance: ė1*_i is divided by cos γ.
+
+The feed-forward above corrects eq. (4) for the path's motion only. With ``map_interaction``
+(the default) the law uses instead the interaction matrix of the surface the map gives under
+each beam: the normal n_i of the local line (:func:`beam_normals`) and, past the cone's
+half-angle, the edge ray e_i of the nearest echo (the rows of
+:func:`~cdprfollow.control.tasks.distance_interaction_matrix` with ``cone``). Over a 25° ramp
+under a level platform that row's rotation term has the opposite sign of eq. (4)'s: the lever
+s_i e_i outweighs the sensor's offset, so pitching the platform onto the ramp does not lift
+the leading beam's reading, and a law built on eq. (4) delivers about a third of the rise it
+commands. The law itself is kept (eq. 24 on eq. (4)'s J1, its null space and secondary term
+unchanged); its regulated error is the one for which the map's J1 decays as eq. (23) says,
+``J1 l̇ = −λ1 e1`` (:func:`~cdprfollow.control.laws.regulated_error_for`). That includes the
+path's own motion: no separate ė1*. Eq. (24) built on the map's J1 directly stalls on the
+ramp instead: its null space then ties the path's progress to a rise of the platform, and
+T2's height error brakes the progress (measured: the platform stopped at the crease).
 
 The same law builds Â (eq. 14) at the encoders' pose instead of the camera's
 (:func:`encoder_estimate`): with the camera's biased pose the path's lateral motion is not in
@@ -52,6 +68,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cdprfollow.control.estimate import Estimate, build_estimate
+from cdprfollow.control.tasks import nearest_echo_rays
 from cdprfollow.errors import CdprFollowError, ModelError
 from cdprfollow.model.cdpr import Cdpr
 
@@ -108,6 +125,16 @@ class PreviewConfig:
             tilted against the platform by more than α (over a 25° ramp it changes 1.07 times
             faster than the normal distance does). 4°: the ultrasonic beam the scenarios
             assume (``sensors.cone_half_angle_deg``); None: the normal distance (γ = 0).
+        map_interaction: the main task's rates from the interaction matrix of the surface
+            the map gives under each beam (:meth:`PreviewModel.normals`,
+            :func:`~cdprfollow.control.tasks.distance_interaction_matrix` with the cone),
+            made exact through the law (:func:`~cdprfollow.control.laws.regulated_error_for`)
+            instead of eq. (4) plus the feed-forward ė1*. On by default: the leading beam's
+            peak at a crease halves (docs/studies.md, "Following while moving: routes").
+        echo_iterations: how many times each beam's slope is refitted with the map's points
+            moved from the beam axis onto the ray of their nearest echo under the line just
+            fitted (:func:`~cdprfollow.control.tasks.nearest_echo_rays`), the fit centred on
+            the beam's own echo point; 0: points along the axis. Needs ``echo_cone``.
     """
 
     window: float = 0.008
@@ -130,6 +157,8 @@ class PreviewConfig:
     reading_std: float = 0.2e-3
     change_hold: float = 2.0
     echo_cone: float | None = math.radians(4.0)
+    map_interaction: bool = True
+    echo_iterations: int = 0
 
     def __post_init__(self) -> None:
         for name in ("window", "reach", "across", "min_spread", "change_window",
@@ -160,6 +189,9 @@ class PreviewConfig:
         if not (isinstance(self.change_readings, int) and self.change_readings >= 1):
             raise ModelError(f"PreviewConfig.change_readings: expected an integer >= 1, got "
                              f"{self.change_readings!r}")
+        if not (isinstance(self.echo_iterations, int) and self.echo_iterations >= 0):
+            raise ModelError(f"PreviewConfig.echo_iterations: expected an integer >= 0, got "
+                             f"{self.echo_iterations!r}")
         if not (isinstance(self.capacity, int) and self.capacity >= 8):
             raise ModelError(f"PreviewConfig.capacity: expected an integer >= 8, got "
                              f"{self.capacity!r}")
@@ -338,6 +370,37 @@ def feedforward_rates(slopes: Array, speed: float, platform_slope: float,
     return np.where(np.isfinite(g), out, 0.0)
 
 
+def beam_normals(slopes: Array, direction: Array, rotation: Array) -> Array:
+    """n_i in F_p, into the surface, of the local lines of slope g_i along ``direction``.
+
+    In the path's vertical plane the surface of slope g has the normal (g d, −1)/√(1 + g²)
+    (into it, downwards); across the path the surface is taken as tilted as the platform is
+    (the map measures slopes along the path only), so n_i is z_p turned in that plane from
+    the platform's slope β to g_i. A NaN slope gives z_p itself, eq. (4)'s row.
+
+    Args:
+        slopes: g_i (m/m), (n,).
+        direction: the path's horizontal unit direction in F_e, (2,).
+        rotation: ᵉR_p, (3, 3).
+
+    Returns:
+        (n, 3) unit normals in F_p.
+    """
+    zp = rotation[:, 2]
+    d3 = np.array([direction[0], direction[1], 0.0])
+    across_axis = np.array([-direction[1], direction[0], 0.0])
+    across = float(zp @ across_axis)
+    in_plane = float(np.linalg.norm(zp - across * across_axis))
+    g = np.asarray(slopes, dtype=float)
+    known = np.isfinite(g)
+    gk = np.where(known, g, 0.0)
+    world = (across * across_axis[None, :] + in_plane
+             * (gk[:, None] * d3[None, :] - np.array([0.0, 0.0, 1.0])) /
+             np.sqrt(1.0 + gk * gk)[:, None])
+    out: Array = np.where(known[:, None], world @ rotation, np.array([0.0, 0.0, 1.0]))
+    return out
+
+
 def platform_slope(beam_axis: Array, direction: Array) -> float:
     """β, the slope along ``direction`` of the plane normal to ``beam_axis`` (z_p, pointing
     down): z_p ∝ (β d, −1)."""
@@ -367,6 +430,15 @@ class PreviewModel:
         """Surface points in F_e (m), oldest first."""
         self.sources = np.zeros(0, dtype=int)
         """The sensor (0-based) that gave each point."""
+        self.origins = np.zeros((0, 3))
+        """The sensor's origin in F_e (m) when it gave each point."""
+        self.axes = np.zeros((0, 3))
+        """The beam axis z_p in F_e when it gave each point."""
+        self.readings = np.zeros(0)
+        """The reading (m) each point comes from: point = origin + reading · axis."""
+        self.last_slopes: Array | None = None
+        """g_i of the last :meth:`feedforward` (NaN where unknown), None without motion."""
+        self._direction = np.zeros(2)
         self.pose: Array | None = None
         """ᵉT_p, the forward kinematics of the winch lengths at the last tick."""
         self._previous: tuple[float, Array] | None = None
@@ -422,11 +494,15 @@ class PreviewModel:
             a = np.clip((st[idx] - prev[0]) / (t - prev[0]), 0.0, 1.0)[:, None]
             origin = prev[1] + a * (pose[:3, 3] - prev[1])
         r = pose[:3, :3]
-        q = origin + self.sensor_positions[idx] @ r.T + distances[idx, None] * r[:, 2]
+        o = origin + self.sensor_positions[idx] @ r.T
+        q = o + distances[idx, None] * r[:, 2]
         self._stamps[idx] = st[idx]
         cap = self.config.capacity
         self.points = np.vstack((self.points, q))[-cap:]
         self.sources = np.concatenate((self.sources, idx))[-cap:]
+        self.origins = np.vstack((self.origins, o))[-cap:]
+        self.axes = np.vstack((self.axes, np.repeat(r[None, :, 2], idx.size, axis=0)))[-cap:]
+        self.readings = np.concatenate((self.readings, distances[idx]))[-cap:]
 
     def slopes(self, distances: Array, direction: Array) -> Array:
         """g_i under each beam's current footprint (NaN where unknown); the leading beam's (its
@@ -448,17 +524,40 @@ class PreviewModel:
         hinge: float | None = None
         if self.adapting and cfg.change_fit == "hinge" and self._change is not None:
             hinge = float((self._change[1] - feet[lead, :2]) @ direction)
+        short_cfg = dataclasses.replace(lead_cfg, window=cfg.change_window)
         for i, f in enumerate(feet):
+            fit_cfg = (short_cfg if self.adapting else lead_cfg) if i == lead else cfg
             g = None
             if i == lead and hinge is not None:
                 g = local_slope(self.points, self.sources, f, direction, lead_cfg, hinge)
             if g is None:
-                g = local_slope(self.points, self.sources, f, direction,
-                                (dataclasses.replace(lead_cfg, window=cfg.change_window)
-                                 if self.adapting else lead_cfg) if i == lead else cfg)
+                g = local_slope(self.points, self.sources, f, direction, fit_cfg)
+            if g is not None and cfg.echo_cone is not None:
+                g = self._echo_refit(g, i, float(np.nan_to_num(distances[i])), direction,
+                                     fit_cfg)
             if g is not None:
                 out[i] = g
         return out
+
+    def _echo_refit(self, g: float, i: int, distance: float, direction: Array,
+                    config: PreviewConfig) -> float:
+        """``echo_iterations`` refits of beam i's slope g with every point on the ray of its
+        nearest echo under the line of slope g, the window centred on beam i's echo point."""
+        assert self.pose is not None
+        r = self.pose[:3, :3]
+        origin = self.pose[:3, 3] + r @ self.sensor_positions[i]
+        cone = config.echo_cone
+        for _ in range(config.echo_iterations):
+            assert cone is not None
+            normal = np.array([g * direction[0], g * direction[1], -1.0]) / math.sqrt(1 + g * g)
+            points = self.origins + self.readings[:, None] * nearest_echo_rays(
+                self.axes, normal, cone)
+            echo = origin + distance * nearest_echo_rays(r[:, 2], normal, cone)
+            refit = local_slope(points, self.sources, echo, direction, config)
+            if refit is None:
+                break
+            g = refit
+        return g
 
     def _slope_changed(self, lead: int, foot: Array, direction: Array, window: float) -> bool:
         """Whether the leading beam's slope has changed: the footprint is less than
@@ -493,11 +592,13 @@ class PreviewModel:
         """
         n = self.sensor_positions.shape[0]
         self.rates = np.zeros(n)
+        self.last_slopes = None
         speed = float(np.hypot(velocity[0], velocity[1]))
         if self.pose is None or not speed > 1e-6:
             return self.rates
         direction = np.asarray(velocity[:2], dtype=float) / speed
         g = self.slopes(distances, direction)
+        self.last_slopes, self._direction = g, direction
         beta_e = platform_slope(self.pose[:3, 2], direction)
         if self.config.absolute_tilt:
             self.rates = feedforward_rates(g, speed, beta_e, self.config.echo_cone)
@@ -509,6 +610,14 @@ class PreviewModel:
         beta = beta_e - self._reference[0] + self._reference[1]
         self.rates = feedforward_rates(g, speed, beta, self.config.echo_cone)
         return self.rates
+
+    def normals(self) -> Array | None:
+        """The surface normals under the beams in F_p (:func:`beam_normals`) from the slopes
+        of the last :meth:`feedforward`, z_p where a slope is unknown; None when that call
+        computed none (no encoder pose, no horizontal motion)."""
+        if self.last_slopes is None or self.pose is None:
+            return None
+        return beam_normals(self.last_slopes, self._direction, self.pose[:3, :3])
 
 
 def encoder_estimate(robot: Cdpr, rtol: float, estimate: Estimate,

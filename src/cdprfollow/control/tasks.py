@@ -207,10 +207,40 @@ def estimate_plane(sensor_positions: ArrayLike, distances: ArrayLike,
     return normal, float(normal @ centroid)
 
 
+def nearest_echo_rays(axes: ArrayLike, normal: ArrayLike, cone: float) -> Array:
+    """The ray of a cone along which a plane's nearest echo comes, for each beam axis.
+
+    A cone of half-angle α about the unit axis b meets a plane of unit normal n (into the
+    surface, n·b > 0) nearest along n itself when the angle θ between b and n is within α,
+    else along the cone's edge ray in n's azimuth, ``cos α b + sin α t``, t the unit part of
+    n normal to b (the cone direction closest to n). The sensors' simulation
+    (:mod:`cdprfollow.sim.sensors.distance`) clamps its foot rays into the cone the same way.
+
+    Args:
+        axes: unit beam axes b, (k, 3) or (3,).
+        normal: unit normal n, (3,) common to all, or (k, 3).
+        cone: α (rad), in (0, π/2).
+
+    Returns:
+        (k, 3) unit rays ((3,) for one axis and one normal).
+    """
+    b = np.asarray(axes, dtype=float)
+    n = np.asarray(normal, dtype=float)
+    one = b.ndim == 1 and n.ndim == 1
+    b2, n2 = np.atleast_2d(b), np.atleast_2d(n)
+    cos_t = np.clip(np.sum(b2 * n2, axis=1), -1.0, 1.0)
+    t = n2 - cos_t[:, None] * b2
+    norm_t = np.linalg.norm(t, axis=1)
+    edge = np.cos(cone) * b2 + np.sin(cone) * t / np.where(norm_t > 0.0, norm_t, 1.0)[:, None]
+    inside = (np.arccos(cos_t) <= cone)[:, None]
+    rays: Array = np.where(inside, np.broadcast_to(n2, edge.shape), edge)
+    return rays[0] if one else rays
+
+
 def distance_interaction_matrix(sensor_positions: ArrayLike, normals: ArrayLike,
                                 distances: ArrayLike | None = None,
                                 sensor_axis: ArrayLike = (0.0, 0.0, 1.0),
-                                beam: Beam = "ray") -> Array:
+                                beam: Beam = "ray", cone: float | None = None) -> Array:
     """Interaction matrix of distance sensors facing a locally planar surface, ṡ = L v_p.
 
     ``beam="ray"``, the sign-corrected eq. (2) (the printed rotation term has the wrong sign,
@@ -224,19 +254,33 @@ def distance_interaction_matrix(sensor_positions: ArrayLike, normals: ArrayLike,
     s_i n_S nor the 1/(n_i·n_S) factor appears. The matrix is the Jacobian of the sensor
     model actually running. At n_i = n_S both reduce to eq. (4).
 
+    ``beam="normal"`` with ``cone`` = α: the nearest echo within a cone of half-angle α, which
+    comes along the normal while the plane is tilted against the beam by at most α, else
+    along the cone's edge ray e_i (:func:`nearest_echo_rays`). The reading is then a distance
+    along the ray e_i, which turns with the platform; by the envelope theorem the reading's
+    rate is that of a ray fixed in F_p along e_i, eq. (2) with e_i for n_S:
+
+        ṡ_i = −( n_i·v + ((s_i e_i + c_i) × n_i)·ω ) / (n_i·e_i),
+
+    which is the normal model's row where e_i = n_i. Over a 25° ramp under a level platform
+    its rotation term is nearly the opposite of eq. (4)'s (the lever s_i e_i outweighs c_i):
+    pitching the platform does not lift the leading beam's reading as eq. (4) assumes.
+
     Args:
         sensor_positions: c_i (m), shape (n, 3), in F_p.
         normals: n_i in F_p, shape (n, 3) or (3,) for one common normal; normalised here.
-        distances: s_i (m), shape (n,); required for ``beam="ray"``.
+        distances: s_i (m), shape (n,); required for ``beam="ray"`` and for a ``cone``.
         sensor_axis: n_S in F_p.
         beam: ``"ray"`` or ``"normal"``.
+        cone: α (rad) of ``beam="normal"``'s cone, in (0, π/2), or None (the nearest echo
+            always along the normal). Ignored by ``beam="ray"``.
 
     Returns:
         L, shape (n, 6): rows (∂s_i/∂v, ∂s_i/∂ω), units 1 and m.
 
     Raises:
-        ModelError: inconsistent shapes, a normal with n_i·n_S ≤ 0, or missing/non-finite
-            distances for ``beam="ray"``.
+        ModelError: inconsistent shapes, a normal with n_i·n_S ≤ 0, missing/non-finite
+            distances where they are needed, or a cone outside (0, π/2).
     """
     f = "distance_interaction_matrix"
     c = _positions(f"{f}: sensor_positions", sensor_positions)
@@ -257,18 +301,23 @@ def distance_interaction_matrix(sensor_positions: ArrayLike, normals: ArrayLike,
         raise ModelError(f"{f}: normals[{i}] = {n[i].tolist()} has n·n_S = {cos_axis[i]:.3g}; "
                          f"expected > 0 (normals in F_p, pointing away from the sensors into "
                          f"the surface — flip an outward normal)")
-    if beam == "ray":
-        if distances is None:
-            raise ModelError(f"{f}: beam='ray' needs the distances (the lever s_i n_S)")
-        s = np.asarray(distances, dtype=float)
-        if s.shape != (c.shape[0],) or not np.all(np.isfinite(s)):
-            raise ModelError(f"{f}: distances must be finite with shape ({c.shape[0]},), got "
-                             f"{np.asarray(distances).tolist()}")
-        lever = s[:, None] * n_s + c
-        return -np.hstack((n, np.cross(lever, n))) / cos_axis[:, None]
-    if beam == "normal":
+    if beam not in ("ray", "normal"):
+        raise ModelError(f"{f}: beam must be 'ray' or 'normal', got {beam!r}")
+    if beam == "normal" and cone is None:
         return -np.hstack((n, np.cross(c, n)))
-    raise ModelError(f"{f}: beam must be 'ray' or 'normal', got {beam!r}")
+    if beam == "normal" and not (isinstance(cone, (int, float)) and 0.0 < cone < np.pi / 2):
+        raise ModelError(f"{f}: cone must be a half-angle in (0, π/2) rad, got {cone!r}")
+    if distances is None:
+        raise ModelError(f"{f}: beam={beam!r} needs the distances (the lever s_i along the "
+                         f"beam)")
+    s = np.asarray(distances, dtype=float)
+    if s.shape != (c.shape[0],) or not np.all(np.isfinite(s)):
+        raise ModelError(f"{f}: distances must be finite with shape ({c.shape[0]},), got "
+                         f"{np.asarray(distances).tolist()}")
+    rays = (np.broadcast_to(n_s, n.shape) if beam == "ray"
+            else nearest_echo_rays(np.broadcast_to(n_s, n.shape), n, float(cone)))  # type: ignore[arg-type]
+    lever = s[:, None] * rays + c
+    return -np.hstack((n, np.cross(lever, n))) / np.sum(n * rays, axis=1)[:, None]
 
 
 def _check_a_pinv(func: str, a_pinv: ArrayLike) -> Array:
