@@ -46,7 +46,7 @@ from typing import Any
 
 import numpy as np
 
-from cdprfollow.control import preview
+from cdprfollow.control import controller, preview
 from cdprfollow.control.tasks import estimate_plane
 from cdprfollow.errors import ModelError
 from cdprfollow.sim.record import PHASES
@@ -178,6 +178,7 @@ def set_preview_defaults(fields: Sequence[str]) -> preview.PreviewConfig:
             kw[name.strip()] = value
     cfg = dataclasses.replace(preview.PreviewConfig(), **kw)
     preview.PreviewModel.__init__.__defaults__ = (cfg,)
+    controller.PreviewConfig = lambda: cfg  # type: ignore[assignment,misc]  # the controller's base
     return cfg
 
 

@@ -597,3 +597,39 @@ def test_regulated_error_refuses_a_jacobian_the_law_cannot_reach() -> None:
         control.regulated_error_for(law, j1[:2], e1, 1.0)
     with pytest.raises(ModelError, match="lambda1"):
         control.regulated_error_for(law, j1, e1, 0.0)
+
+
+@given(seeds, st.floats(0.05, 3.0))
+@PROPS
+def test_damped_regulated_error_improves_on_the_prior_and_tends_to_it(seed: int,
+                                                                      mu: float) -> None:
+    """With damping μ the rate residual through J is never worse than the prior's, the exact
+    r is the limit μ → 0 and the prior the limit μ → ∞."""
+    rng = np.random.default_rng(seed)
+    j1, e1, j2, e2 = random_problem(rng)
+    j_true = j1 @ (np.eye(8) + 0.3 * rng.normal(size=(8, 8)) / np.sqrt(8))
+    law = _affine_gpm(j1, j2, e2, 1.0, 1.0)
+    prior = e1 + rng.normal(size=3) * 0.01
+    try:
+        exact = control.regulated_error_for(law, j_true, e1, 1.0)
+    except ModelError:
+        return
+
+    def residual(r):
+        return np.linalg.norm(j_true @ law(r) + e1)
+
+    damped = control.regulated_error_for(law, j_true, e1, 1.0, damping=mu, prior=prior)
+    assert residual(damped) <= residual(prior) + 1e-12
+    tiny = control.regulated_error_for(law, j_true, e1, 1.0, damping=1e-9, prior=prior)
+    np.testing.assert_allclose(tiny, exact, atol=1e-9)
+    huge = control.regulated_error_for(law, j_true, e1, 1.0, damping=1e9, prior=prior)
+    np.testing.assert_allclose(huge, prior, atol=1e-9)
+
+
+def test_damping_and_prior_are_checked() -> None:
+    j1, e1, j2, e2 = random_problem(np.random.default_rng(4))
+    law = _affine_gpm(j1, j2, e2, 1.0, 1.0)
+    with pytest.raises(ModelError, match="damping"):
+        control.regulated_error_for(law, j1, e1, 1.0, damping=-1.0)
+    with pytest.raises(ModelError, match="prior"):
+        control.regulated_error_for(law, j1, e1, 1.0, damping=0.5, prior=np.zeros(2))

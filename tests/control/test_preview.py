@@ -153,9 +153,9 @@ def test_preview_follows_the_crease_and_the_panel_better_than_gpm() -> None:
     """Default scene, seed 0 (docs/studies.md, "Following while moving: routes"): gpm's
     mean-of-beams deviation at the crease is 3.54 mm, its tilt deviation off the creases
     1.16° RMS (the curvature lag on the panel) and its leading beam's peak 13 mm;
-    gpm-preview's are 2.0 mm, 0.16° and 3.2 mm (the readings' noise moves the first by
-    ±0.4 mm over seeds, the last by ±0.4 mm). Without the map's slopes every bound fails, and
-    without the map's interaction matrix the leading beam's (next tests)."""
+    gpm-preview's are 1.3 mm, 0.09° and 3.5 mm (2.1, 0.36 and 4.3 the worst of seeds 0–7).
+    Without the map's slopes every bound fails, and without the map's interaction matrix the
+    leading beam's (next tests)."""
     mean_max, tilt_rms, lead_max = _moving_deviations(_run("gpm-preview"))
     assert mean_max < 2.5
     assert tilt_rms < 0.5
@@ -180,6 +180,35 @@ def test_the_leading_beam_needs_the_maps_interaction_matrix(monkeypatch) -> None
     assert lead_max > 6.0
 
 
+def _mean_rms_on_the_cylinder() -> float:
+    """RMS (mm) of the mean-of-beams deviation from its floor while moving, gpm-preview on
+    examples/surfaces/cylinder.toml (seed 0)."""
+    from pathlib import Path
+    from cdprfollow.sim.record import PHASES
+    from cdprfollow.study.experiment import run_experiment
+    from cdprfollow.study.scenario.loading import load_scenario
+    scene = Path(__file__).resolve().parents[2] / "examples" / "surfaces" / "cylinder.toml"
+    result = run_experiment(load_scenario(str(scene), ["task.law=gpm-preview"], seed=0), None,
+                            make_figures=False)
+    log, world = result.log, result.experiment.world
+    n = world.sensors.positions.shape[0]
+    dev = (np.column_stack([log[f"strue_{i + 1}"] for i in range(n)])
+           + world.sensors.calibration_offsets - result.experiment.metric_settings.desired_distance)
+    moving = (log["phase"] == PHASES["path"]) & np.isfinite(dev).all(axis=1)
+    return float(np.sqrt(np.mean(dev[moving].mean(axis=1) ** 2)) * 1e3)
+
+
+def test_the_trailing_beams_follow_the_cylinder_on_their_echo_points(monkeypatch) -> None:
+    """Over the cylinder's flank the platform is tilted against the surface under its trailing
+    beams by more than the cone: their echoes come along the edge ray, and their slopes from
+    points placed along the axis are those of the wrong place. Seed 0: 0.25 mm RMS on the echo
+    points, 0.5 mm without."""
+    assert _mean_rms_on_the_cylinder() < 0.35
+    from cdprfollow.control import controller
+    monkeypatch.setattr(controller, "PreviewConfig", lambda: PreviewConfig(echo_points=False))
+    assert _mean_rms_on_the_cylinder() > 0.35
+
+
 def test_beam_normals_turn_z_p_to_the_slope_along_the_path() -> None:
     """A platform pitched by β about x_w over the slopes g along +y_w: each normal is
     ᵖR_w (g d, −1)/√(1 + g²) when the platform has no tilt across the path; a NaN slope
@@ -198,37 +227,37 @@ def test_beam_normals_turn_z_p_to_the_slope_along_the_path() -> None:
     assert abs((roll @ n)[0] - roll[0, 2]) < 1e-15
 
 
-def test_echo_refit_recovers_a_ramp_read_by_a_turning_cone() -> None:
+def test_echo_points_lie_on_a_ramp_read_by_a_turning_cone() -> None:
     """A platform that pitches from 0 to 12° while it moves over a 25° ramp, read by a 4° cone
-    (the nearest echo along the edge ray): the points placed along the beam axis give a
-    slope that is wrong; placed on the echo rays of the fitted line, the fit is the ramp's."""
+    (the nearest echo along the edge ray): points along the beam axis lie 4–5 mm off the ramp
+    (the edge ray meets it 14 mm ahead of the axis); placed on the echo rays of the beams'
+    fitted lines they lie on it, and the trailing beams' slopes are the ramp's."""
     from cdprfollow.model.robots import acrobot
     robot = acrobot()
     layout = np.array([[0.0, -0.07, 0.0], [0.0606, 0.035, 0.0], [-0.0606, 0.035, 0.0]])
     cone, g = np.radians(4.0), np.tan(np.radians(25.0))
     normal = np.array([0.0, g, -1.0]) / np.sqrt(1.0 + g * g)     # into the ramp z = g·y
-    result = {}
-    for iterations in (0, 3):
-        model = preview.PreviewModel(robot, layout, PreviewConfig(echo_iterations=iterations))
-        for k in range(30):
-            t, y = 0.1 * k, 0.45 + 0.004 * k
-            pitch = np.radians(12.0) * k / 29
-            pose = spatial.make_pose(spatial.rotation_about([1.0, 0.0, 0.0], -pitch)
-                                     @ np.diag([1.0, -1.0, -1.0]), [0.6, y, 0.45 + g * y])
-            origins = pose[:3, 3] + layout @ pose[:3, :3].T
-            theta = np.arccos(normal @ pose[:3, 2])
-            s = ((np.array([0.0, 0.0, g * 0.0]) - origins) @ normal
-                 / np.cos(max(theta - cone, 0.0)))
-            lengths, _ = robot.inverse_kinematics(pose)
-            model.observe(t, s, np.ones(3, dtype=bool), np.full(3, t), lengths, None, pose)
-        result[iterations] = model.slopes(s, np.array([0.0, 1.0]))
-    assert np.abs(result[0] - g).max() > 0.02
-    np.testing.assert_allclose(result[3], g, atol=2e-3)
-
-
-def test_echo_iterations_must_be_a_count() -> None:
-    with pytest.raises(Exception, match="echo_iterations"):
-        PreviewConfig(echo_iterations=-1)
+    model = preview.PreviewModel(robot, layout)
+    for k in range(30):
+        t, y = 0.1 * k, 0.45 + 0.004 * k
+        pitch = np.radians(12.0) * k / 29
+        pose = spatial.make_pose(spatial.rotation_about([1.0, 0.0, 0.0], -pitch)
+                                 @ np.diag([1.0, -1.0, -1.0]), [0.6, y, 0.45 + g * y])
+        origins = pose[:3, 3] + layout @ pose[:3, :3].T
+        theta = np.arccos(normal @ pose[:3, 2])
+        s = -origins @ normal / np.cos(max(theta - cone, 0.0))
+        lengths, _ = robot.inverse_kinematics(pose)
+        model.observe(t, s, np.ones(3, dtype=bool), np.full(3, t), lengths, None, pose)
+        model.feedforward(s, np.array([0.0, 0.04, 0.0]))
+    late = np.arange(model.points.shape[0]) >= 30            # after the first ten ticks
+    off_axis = np.abs(model.points[late, 2] - g * model.points[late, 1])
+    off_echo = np.abs(model.echo_points[late, 2] - g * model.echo_points[late, 1])
+    assert off_axis.min() > 3e-3
+    assert off_echo.max() < 2e-4
+    np.testing.assert_allclose(model.last_slopes[1:], g, atol=5e-3)
+    without = preview.PreviewModel(robot, layout, PreviewConfig(echo_points=False))
+    without.points, without.sources, without.pose = model.points, model.sources, model.pose
+    assert np.abs(without.slopes(s, np.array([0.0, 1.0]))[1:] - g).max() > 0.02
 
 
 def _level(y: float, z: float = 0.25) -> np.ndarray:

@@ -55,7 +55,8 @@ from cdprfollow.control.limits import limit_step, saturate
 from cdprfollow.control.monitoring import DistanceMonitor, FaultEvent, HeldInput, MonitorConfig
 from cdprfollow.control.preflight import (PreflightResult, check_line, check_orientations,
                                           check_path, combine)
-from cdprfollow.control.preview import PreviewConfig, PreviewModel, encoder_estimate
+from cdprfollow.control.preview import (PreviewConfig, PreviewModel, encoder_estimate,
+                                       map_damping_for)
 from cdprfollow.control.tasks import (CentroidDistanceTask, DistanceTask, PoseTask, TaskValue,
                                      distance_interaction_matrix)
 from cdprfollow.control.tension import TensionTask
@@ -855,7 +856,8 @@ class SurfaceFollowingController:
         With ``map_interaction``, J1 is the interaction matrix of the surface the map gives
         under each beam (its normals, the cone's nearest echo) times Â⁺, and the regulated
         error the one for which the law gives ``J1 l̇ = −λ1 e1`` on it
-        (:func:`~cdprfollow.control.laws.regulated_error_for`); otherwise, or where that
+        (:func:`~cdprfollow.control.laws.regulated_error_for`), damped by μ = ``map_damping``
+        λ1 (by beam model) towards eq. (4) with the feed-forward; otherwise, or where that
         matrix cannot be used, ``J1 l̇ = −λ1 e1 + ė1*`` with eq. (4) and the feed-forward.
         """
         assert self.preview is not None and est.waypoint is not None
@@ -871,7 +873,9 @@ class SurfaceFollowingController:
                     lambda r: law.velocity(self._law_context, est,
                                            TaskValue(primary.error, primary.jacobian, r),
                                            secondary),
-                    l1 @ est.a_pinv, primary.error, lam)
+                    l1 @ est.a_pinv, primary.error, lam,
+                    damping=map_damping_for(self.config.beam, self.preview.config) * lam,
+                    prior=primary.regulated - ff / lam)
                 return TaskValue(primary.error, primary.jacobian, regulated)
             except ModelError:
                 pass

@@ -15,10 +15,11 @@ and the documentation read their names from it (:data:`LAW_NAMES`).
   (:func:`~cdprfollow.control.baselines.ivw_velocity`);
 * ``gpm-full`` — eq. (24) with the full distance interaction matrix of the running beam model,
   whatever ``ControllerConfig.interaction`` says;
-* ``gpm-preview`` — eq. (24) on the constant eq. (4) with a feed-forward of ė1 from a local
-  surface model in the encoder frame, and Â built at the encoders' pose
-  (:mod:`~cdprfollow.control.preview`); the controller folds the feed-forward into T1's
-  regulated error.
+* ``gpm-preview`` — eq. (24) on the constant eq. (4), its T1 regulated so that the readings
+  decay as eq. (23) says through the interaction matrix of a local surface model in the
+  encoder frame (the normals and nearest echoes under the beams), and Â built at the
+  encoders' pose (:mod:`~cdprfollow.control.preview`); the controller computes that
+  regulated error (``laws.regulated_error_for``).
 """
 
 from __future__ import annotations
@@ -121,8 +122,9 @@ LAWS: Mapping[str, FusionLaw] = MappingProxyType({law.name: law for law in (
               _ivw, prioritised=False),
     FusionLaw("gpm-full", "eq. (24) with the full distance interaction matrix of the running "
               "beam model", _gpm, interaction="full"),
-    FusionLaw("gpm-preview", "eq. (24) with a feed-forward of ė1 from the surface the sensors "
-              "have read, Â at the encoders' pose", _gpm, interaction="constant", preview=True),
+    FusionLaw("gpm-preview", "eq. (24) driven through the interaction matrix of the surface "
+              "the sensors have read, Â at the encoders' pose", _gpm, interaction="constant",
+              preview=True),
 )})
 """The registry: every fusion law the controller accepts, by name, in documentation order."""
 

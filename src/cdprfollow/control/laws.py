@@ -382,7 +382,8 @@ def kernel_task_velocity(velocity: ArrayLike, basis: ArrayLike, J: ArrayLike,
 
 
 def regulated_error_for(velocity: Callable[[Array], Array], jacobian: ArrayLike,
-                        error: ArrayLike, lambda1: float, *, rcond: float = 1e-9) -> Array:
+                        error: ArrayLike, lambda1: float, *, rcond: float = 1e-9,
+                        damping: float = 0.0, prior: ArrayLike | None = None) -> Array:
     """The regulated error r with ``J l̇(r) = −λ1 e`` for a law l̇ affine in r.
 
     Eq. (24) is affine in the main task's regulated error r (``l̇(r) = M r + b``; b the
@@ -400,6 +401,14 @@ def regulated_error_for(velocity: Callable[[Array], Array], jacobian: ArrayLike,
         error: e, (k,).
         lambda1: λ1 (1/s), > 0.
         rcond: J M is refused when its reciprocal condition number is below this.
+        damping: μ ≥ 0 (1/s, the units of J M's singular values): r minimises
+            ``‖J M r + J b + λ1 e‖² + μ² ‖r − r0‖²``, the exact r where J M is well away
+            from μ, r0 along its directions of singular value σ ≪ μ (the factor σ²/(σ² + μ²)).
+            Where J reaches one error only through a large motion (a laser over a crease:
+            pitching the platform lifts the leading reading little, so holding all the
+            readings takes a fast turn), the exact r asks for it; the damped one does not.
+            0: exact.
+        prior: r0, (k,); None: zeros. Used only with ``damping``.
 
     Returns:
         r, (k,).
@@ -427,7 +436,20 @@ def regulated_error_for(velocity: Callable[[Array], Array], jacobian: ArrayLike,
         raise ModelError(f"regulated_error_for: J M is singular (σ_min/σ_max = "
                          f"{sv[-1] / sv[0] if sv[0] > 0 else 0.0:.1e}); the law cannot reach "
                          f"every error through J")
-    r: Array = np.linalg.solve(jm, -lam * e - j @ b).astype(np.float64)
+    rhs = -lam * e - j @ b
+    if not (isinstance(damping, (int, float)) and 0.0 <= damping < math.inf):
+        raise ModelError(f"regulated_error_for: damping must be finite and >= 0, got "
+                         f"{damping!r}")
+    if damping > 0.0:
+        r0 = np.zeros(k) if prior is None else np.asarray(prior, dtype=np.float64)
+        if r0.shape != (k,) or not np.isfinite(r0).all():
+            raise ModelError(f"regulated_error_for: prior must be finite with shape ({k},), "
+                             f"got {r0.tolist()}")
+        u, sig, vt = np.linalg.svd(jm)
+        r = (r0 + vt.T @ ((sig / (sig * sig + damping * damping)) * (u.T @ (rhs - jm @ r0)))
+             ).astype(np.float64)
+    else:
+        r = np.linalg.solve(jm, rhs).astype(np.float64)
     if not np.isfinite(r).all():
         raise ModelError("regulated_error_for: the regulated error is not finite")
     return r

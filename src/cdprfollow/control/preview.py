@@ -131,10 +131,20 @@ class PreviewConfig:
             made exact through the law (:func:`~cdprfollow.control.laws.regulated_error_for`)
             instead of eq. (4) plus the feed-forward ė1*. On by default: the leading beam's
             peak at a crease halves (docs/studies.md, "Following while moving: routes").
-        echo_iterations: how many times each beam's slope is refitted with the map's points
-            moved from the beam axis onto the ray of their nearest echo under the line just
-            fitted (:func:`~cdprfollow.control.tasks.nearest_echo_rays`), the fit centred on
-            the beam's own echo point; 0: points along the axis. Needs ``echo_cone``.
+        map_damping: μ/λ1 of ``map_interaction``'s damped solve
+            (:func:`~cdprfollow.control.laws.regulated_error_for`, μ = ``map_damping`` λ1),
+            or None: :func:`map_damping_for` the beam model. Where eq. (4) holds, J M's
+            singular values are λ1; in directions where the map's J1 needs a motion about
+            three or more times larger than eq. (4) says for the same rate (singular values
+            ≲ μ), the regulated error stays near eq. (4)'s with the feed-forward. 0: exact.
+        echo_points: the trailing beams' slopes from a second map whose points are placed
+            on the ray of their nearest echo (:func:`~cdprfollow.control.tasks.nearest_echo_rays`
+            under the local line the beam's slope gave at the tick before), each beam's fit
+            centred on its own echo point; the leading beam keeps the points along its axis,
+            whose heights are its readings' own sequence (what its change detector tests).
+            Needs ``echo_cone``. On by default: over the cylinder the mean-of-beams RMS
+            deviation falls from 0.5 to 0.2 mm, at a crease the trailing beams meet the ramp
+            where it is (docs/studies.md, "Following while moving: routes").
     """
 
     window: float = 0.008
@@ -158,7 +168,8 @@ class PreviewConfig:
     change_hold: float = 2.0
     echo_cone: float | None = math.radians(4.0)
     map_interaction: bool = True
-    echo_iterations: int = 0
+    map_damping: float | None = None
+    echo_points: bool = True
 
     def __post_init__(self) -> None:
         for name in ("window", "reach", "across", "min_spread", "change_window",
@@ -173,6 +184,11 @@ class PreviewConfig:
                                       and v > 0.0):
                 raise ModelError(f"PreviewConfig.{name}: expected None or a finite number > 0, "
                                  f"got {v!r}")
+        md = self.map_damping
+        if md is not None and not (isinstance(md, (int, float)) and math.isfinite(md)
+                                   and md >= 0.0):
+            raise ModelError(f"PreviewConfig.map_damping: expected None or a finite number "
+                             f">= 0, got {md!r}")
         ec = self.echo_cone
         if ec is not None and not (isinstance(ec, (int, float)) and 0.0 < ec < math.pi / 2):
             raise ModelError(f"PreviewConfig.echo_cone: expected None or a half-angle in "
@@ -189,12 +205,22 @@ class PreviewConfig:
         if not (isinstance(self.change_readings, int) and self.change_readings >= 1):
             raise ModelError(f"PreviewConfig.change_readings: expected an integer >= 1, got "
                              f"{self.change_readings!r}")
-        if not (isinstance(self.echo_iterations, int) and self.echo_iterations >= 0):
-            raise ModelError(f"PreviewConfig.echo_iterations: expected an integer >= 0, got "
-                             f"{self.echo_iterations!r}")
         if not (isinstance(self.capacity, int) and self.capacity >= 8):
             raise ModelError(f"PreviewConfig.capacity: expected an integer >= 8, got "
                              f"{self.capacity!r}")
+
+
+MAP_DAMPING = {"normal": 0.35, "ray": 1.0}
+"""μ/λ1 of the map's damped solve by beam model (``PreviewConfig.map_damping`` None), chosen
+from measurements on the default scene, seeds 0–7 (docs/studies.md, "Following while moving:
+routes"). Nearest echo in a cone: at 0.35 the lowest true tension stays above the 2 N margin
+(1.2 N at 0.2). Laser: exact or at 0.35 a cable goes slack after the crease on 2 of 6 seeds;
+at 1.0 none does (1.9 N), and the leading beam keeps 7.2 mm against 8.4 mm with eq. (4)."""
+
+
+def map_damping_for(beam: str, config: PreviewConfig) -> float:
+    """``config.map_damping``, or :data:`MAP_DAMPING` of ``beam`` when it is None."""
+    return MAP_DAMPING[beam] if config.map_damping is None else float(config.map_damping)
 
 
 def local_slope(points: Array, sources: Array, center: Array, direction: Array,
@@ -370,6 +396,13 @@ def feedforward_rates(slopes: Array, speed: float, platform_slope: float,
     return np.where(np.isfinite(g), out, 0.0)
 
 
+def _line_normal(slope: float, direction: Array) -> Array:
+    """The unit normal, into the surface (downwards), of the line of slope g along the
+    horizontal ``direction``: (g d, −1)/√(1 + g²), F_e."""
+    return np.array([slope * direction[0], slope * direction[1], -1.0]) / math.sqrt(
+        1.0 + slope * slope)
+
+
 def beam_normals(slopes: Array, direction: Array, rotation: Array) -> Array:
     """n_i in F_p, into the surface, of the local lines of slope g_i along ``direction``.
 
@@ -430,12 +463,8 @@ class PreviewModel:
         """Surface points in F_e (m), oldest first."""
         self.sources = np.zeros(0, dtype=int)
         """The sensor (0-based) that gave each point."""
-        self.origins = np.zeros((0, 3))
-        """The sensor's origin in F_e (m) when it gave each point."""
-        self.axes = np.zeros((0, 3))
-        """The beam axis z_p in F_e when it gave each point."""
-        self.readings = np.zeros(0)
-        """The reading (m) each point comes from: point = origin + reading · axis."""
+        self.echo_points = np.zeros((0, 3))
+        """The same readings placed on their nearest echo's ray (``echo_points``), F_e (m)."""
         self.last_slopes: Array | None = None
         """g_i of the last :meth:`feedforward` (NaN where unknown), None without motion."""
         self._direction = np.zeros(2)
@@ -500,9 +529,8 @@ class PreviewModel:
         cap = self.config.capacity
         self.points = np.vstack((self.points, q))[-cap:]
         self.sources = np.concatenate((self.sources, idx))[-cap:]
-        self.origins = np.vstack((self.origins, o))[-cap:]
-        self.axes = np.vstack((self.axes, np.repeat(r[None, :, 2], idx.size, axis=0)))[-cap:]
-        self.readings = np.concatenate((self.readings, distances[idx]))[-cap:]
+        echo = o + distances[idx, None] * self._echo_rays(idx, r)
+        self.echo_points = np.vstack((self.echo_points, echo))[-cap:]
 
     def slopes(self, distances: Array, direction: Array) -> Array:
         """g_i under each beam's current footprint (NaN where unknown); the leading beam's (its
@@ -532,32 +560,28 @@ class PreviewModel:
                 g = local_slope(self.points, self.sources, f, direction, lead_cfg, hinge)
             if g is None:
                 g = local_slope(self.points, self.sources, f, direction, fit_cfg)
-            if g is not None and cfg.echo_cone is not None:
-                g = self._echo_refit(g, i, float(np.nan_to_num(distances[i])), direction,
-                                     fit_cfg)
+            if g is not None and i != lead and cfg.echo_points and cfg.echo_cone is not None:
+                echo = (p + r @ self.sensor_positions[i] + float(np.nan_to_num(distances[i]))
+                        * nearest_echo_rays(r[:, 2], _line_normal(g, direction), cfg.echo_cone))
+                on_echo = local_slope(self.echo_points, self.sources, echo, direction, fit_cfg)
+                g = g if on_echo is None else on_echo
             if g is not None:
                 out[i] = g
         return out
 
-    def _echo_refit(self, g: float, i: int, distance: float, direction: Array,
-                    config: PreviewConfig) -> float:
-        """``echo_iterations`` refits of beam i's slope g with every point on the ray of its
-        nearest echo under the line of slope g, the window centred on beam i's echo point."""
-        assert self.pose is not None
-        r = self.pose[:3, :3]
-        origin = self.pose[:3, 3] + r @ self.sensor_positions[i]
-        cone = config.echo_cone
-        for _ in range(config.echo_iterations):
-            assert cone is not None
-            normal = np.array([g * direction[0], g * direction[1], -1.0]) / math.sqrt(1 + g * g)
-            points = self.origins + self.readings[:, None] * nearest_echo_rays(
-                self.axes, normal, cone)
-            echo = origin + distance * nearest_echo_rays(r[:, 2], normal, cone)
-            refit = local_slope(points, self.sources, echo, direction, config)
-            if refit is None:
-                break
-            g = refit
-        return g
+    def _echo_rays(self, beams: NDArray[np.intp], rotation: Array) -> Array:
+        """The rays of beams' nearest echoes under the local lines of their last slopes (the
+        axis where a slope is unknown, without a cone or without ``echo_points``), F_e."""
+        axis = rotation[:, 2]
+        rays = np.repeat(axis[None, :], len(beams), axis=0)
+        cone, g = self.config.echo_cone, self.last_slopes
+        if cone is None or g is None or not self.config.echo_points:
+            return rays
+        for k, i in enumerate(beams):
+            if np.isfinite(g[i]):
+                rays[k] = nearest_echo_rays(axis, _line_normal(float(g[i]), self._direction),
+                                            cone)
+        return rays
 
     def _slope_changed(self, lead: int, foot: Array, direction: Array, window: float) -> bool:
         """Whether the leading beam's slope has changed: the footprint is less than
