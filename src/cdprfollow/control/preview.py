@@ -212,10 +212,13 @@ class PreviewConfig:
 
 MAP_DAMPING = {"normal": 0.35, "ray": 1.0}
 """μ/λ1 of the map's damped solve by beam model (``PreviewConfig.map_damping`` None), chosen
-from measurements on the default scene, seeds 0–7 (docs/studies.md, "Following while moving:
-routes"). Nearest echo in a cone: at 0.35 the lowest true tension stays above the 2 N margin
-(1.2 N at 0.2). Laser: exact or at 0.35 a cable goes slack after the crease on 2 of 6 seeds;
-at 1.0 none does (1.9 N), and the leading beam keeps 7.2 mm against 8.4 mm with eq. (4)."""
+from measurements on the default scene and ``cogiro`` (docs/studies.md, "The readings' rates
+through the map's interaction matrix"). Nearest echo in a cone: exact and 0.35 differ little;
+0.35 keeps the regulated error from one-tick spikes (−180 mm for a 3.5 mm error, seed 0,
+before the echo points) and
+takes ``cogiro``'s worst reconvergence over seeds 0–9 from 2.2 to 1.9 s. Laser: exact, a cable
+goes slack after the crease on each of seeds 0–3, at 0.35 on 2 of 6 seeds, at 1.0 on none
+(lowest 1.9 N over seeds 0–9)."""
 
 
 def map_damping_for(beam: str, config: PreviewConfig) -> float:
