@@ -77,7 +77,8 @@ def motion_deviations(log: Any, offsets: np.ndarray, positions: np.ndarray,
     Args:
         log: the run's :class:`~cdprfollow.study.log.RunLog` (or anything indexable by column).
         offsets: the sensors' calibration offsets (m), (n,).
-        positions: the sensors' positions in F_p (m), (n, 3).
+        positions: the sensors' nominal positions in F_p (m), (n, 3) (the layout the
+            controller knows; the tilt's plane).
         desired_distance: s* (m).
         creases: y_w (m) of the creases the path crosses.
         crease_reach: a crease is looked for once a sensor is this close (m).
@@ -141,7 +142,7 @@ def measure(scene: str, law: str, camera: str, seed: int,
         r = run_experiment(s, None, make_figures=False)
     world, ms = r.experiment.world, r.experiment.metric_settings
     dev = motion_deviations(r.log, world.sensors.calibration_offsets,
-                            np.asarray(world.sensors.positions, dtype=float),
+                            np.asarray(ms.sensor_positions, dtype=float),  # nominal layout
                             ms.desired_distance, ms.creases, ms.crease_reach)
     row: dict[str, Any] = {"scene": scene, "law": law, "camera": camera, "seed": seed, **dev}
     row["max_transient_mm"] = r.metrics.get("max_transient_mm")

@@ -271,3 +271,20 @@ def test_the_report_shows_the_motion_tables(default_runs) -> None:
     titles = [tb.title for tb in motion_tables(default_runs[0].metrics)]
     assert titles == ["While moving, above this run's floor", "Per segment of the path",
                       "The surface it measured (surface_points.ply)"]
+
+
+def test_the_tilt_is_measured_with_the_layout_the_controller_knows() -> None:
+    """Sensors mounted 3 mm off their nominal places (``sensors.mount_position_std``): a
+    platform that holds its readings at s* is tilted against the surface by their height
+    differences over the layout, which is the floor's tilt. The tilt's plane takes the nominal
+    layout: 0.12° RMS off the creases (seed 0, gpm-preview); with the true layout it read 5.1°."""
+    import warnings
+
+    from cdprfollow.study.experiment import run_experiment
+    from cdprfollow.study.scenario.loading import load_scenario
+    s = load_scenario("acrobot", ["task.law=gpm-preview", "sensors.mount_position_std=0.003"],
+                      seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = run_experiment(s, None, make_figures=False)
+    assert result.metrics["motion"]["tilt"]["off_creases"]["rms_deg"] < 0.5

@@ -407,9 +407,13 @@ def _compute_metrics(log: RunLog, sensors: DistanceSensorArray, surface: Surface
     residual = sensors.calibration_offsets  # what the controller does not subtract
     if settings.distance_correction:
         residual = residual - np.asarray(settings.distance_correction, dtype=float)
+    # the tilt's plane with the layout the controller knows: a sensor mounted off its nominal
+    # place (sensors.mount_position_std) tilts a platform that holds its readings at s*, which
+    # is the floor's tilt, not a deviation from it
+    nominal = np.asarray(settings.sensor_positions or sensors.positions, dtype=float)
     out["motion"] = motion_metrics(log, residual, surface, settings,
                                    floor_pose if np.isfinite(floor_o) else None,
-                                   sensor_positions=np.asarray(sensors.positions),
+                                   sensor_positions=nominal,
                                    sensor_axis=tuple(map(float, sensors.axis)),
                                    beam="ray" if sensors.spec.kind == "laser" else "normal")
     out["unavailable"] = why
