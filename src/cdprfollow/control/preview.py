@@ -215,10 +215,9 @@ MAP_DAMPING = {"normal": 0.35, "ray": 1.0}
 from measurements on the default scene and ``cogiro`` (docs/studies.md, "The readings' rates
 through the map's interaction matrix"). Nearest echo in a cone: exact and 0.35 differ little;
 0.35 keeps the regulated error from one-tick spikes (−180 mm for a 3.5 mm error, seed 0,
-before the echo points) and
-takes ``cogiro``'s worst reconvergence over seeds 0–9 from 2.2 to 1.9 s. Laser: exact, a cable
-goes slack after the crease on each of seeds 0–3, at 0.35 on 2 of 6 seeds, at 1.0 on none
-(lowest 1.9 N over seeds 0–9)."""
+before the echo points) and takes ``cogiro``'s worst reconvergence over seeds 0–9 from 2.2 to
+1.9 s. Laser: exact, a cable goes slack after the crease on each of seeds 0–3, at 0.35 on 2 of
+6 seeds, at 1.0 on none (lowest 1.9 N over seeds 0–9)."""
 
 
 def map_damping_for(beam: str, config: PreviewConfig) -> float:
