@@ -420,6 +420,9 @@ def regulated_error_for(velocity: Callable[[Array], Array], jacobian: ArrayLike,
     e = np.asarray(error, dtype=np.float64)
     j = np.asarray(jacobian, dtype=np.float64)
     lam = _gain("regulated_error_for", "lambda1", lambda1)
+    if not (isinstance(damping, (int, float)) and 0.0 <= damping < math.inf):
+        raise ModelError(f"regulated_error_for: damping must be finite and >= 0, got "
+                         f"{damping!r}")
     k = e.shape[0] if e.ndim == 1 else -1
     if k < 1 or j.ndim != 2 or j.shape[0] != k:
         raise ModelError(f"regulated_error_for: expected e of shape (k,) and J of shape (k, m), "
@@ -431,22 +434,23 @@ def regulated_error_for(velocity: Callable[[Array], Array], jacobian: ArrayLike,
     m = np.column_stack([np.asarray(velocity(col), dtype=np.float64) - b
                          for col in np.eye(k)])
     jm = j @ m
-    sv = np.linalg.svd(jm, compute_uv=False) if np.isfinite(jm).all() else np.zeros(k)
+    finite = bool(np.isfinite(jm).all())
+    if damping > 0.0:  # one SVD serves the rank check and the damped solve
+        u, sv, vt = np.linalg.svd(jm) if finite else (None, np.zeros(k), None)
+    else:
+        sv = np.linalg.svd(jm, compute_uv=False) if finite else np.zeros(k)
     if not sv[-1] > rcond * sv[0]:
         raise ModelError(f"regulated_error_for: J M is singular (σ_min/σ_max = "
                          f"{sv[-1] / sv[0] if sv[0] > 0 else 0.0:.1e}); the law cannot reach "
                          f"every error through J")
     rhs = -lam * e - j @ b
-    if not (isinstance(damping, (int, float)) and 0.0 <= damping < math.inf):
-        raise ModelError(f"regulated_error_for: damping must be finite and >= 0, got "
-                         f"{damping!r}")
     if damping > 0.0:
         r0 = np.zeros(k) if prior is None else np.asarray(prior, dtype=np.float64)
         if r0.shape != (k,) or not np.isfinite(r0).all():
             raise ModelError(f"regulated_error_for: prior must be finite with shape ({k},), "
                              f"got {r0.tolist()}")
-        u, sig, vt = np.linalg.svd(jm)
-        r = (r0 + vt.T @ ((sig / (sig * sig + damping * damping)) * (u.T @ (rhs - jm @ r0)))
+        assert u is not None and vt is not None
+        r = (r0 + vt.T @ ((sv / (sv * sv + damping * damping)) * (u.T @ (rhs - jm @ r0)))
              ).astype(np.float64)
     else:
         r = np.linalg.solve(jm, rhs).astype(np.float64)

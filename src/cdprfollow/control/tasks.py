@@ -314,8 +314,8 @@ def distance_interaction_matrix(sensor_positions: ArrayLike, normals: ArrayLike,
     if s.shape != (c.shape[0],) or not np.all(np.isfinite(s)):
         raise ModelError(f"{f}: distances must be finite with shape ({c.shape[0]},), got "
                          f"{np.asarray(distances).tolist()}")
-    rays = (np.broadcast_to(n_s, n.shape) if beam == "ray"
-            else nearest_echo_rays(np.broadcast_to(n_s, n.shape), n, float(cone)))  # type: ignore[arg-type]
+    axes = np.broadcast_to(n_s, n.shape)
+    rays = axes if cone is None or beam == "ray" else nearest_echo_rays(axes, n, float(cone))
     lever = s[:, None] * rays + c
     return -np.hstack((n, np.cross(lever, n))) / np.sum(n * rays, axis=1)[:, None]
 
