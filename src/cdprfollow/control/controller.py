@@ -51,7 +51,7 @@ from cdprfollow.control.estimate import Estimate, build_estimate
 from cdprfollow.control.fusion import LAW_NAMES, FusionLaw, LawContext, get_law
 from cdprfollow.control.guard import GuardConfig, StandoffGuard
 from cdprfollow.control.homing import HomingConfig, TensionHoming
-from cdprfollow.control.limits import limit_step, saturate
+from cdprfollow.control.limits import limit_step, path_scale, saturate
 from cdprfollow.control.monitoring import DistanceMonitor, FaultEvent, HeldInput, MonitorConfig
 from cdprfollow.control.preflight import (PreflightResult, check_line, check_orientations,
                                           check_path, combine)
@@ -94,7 +94,17 @@ class ControllerConfig:
             (laser) or ``"normal"`` (ultrasonic cone, nearest echo).
         feedforward: add the waypoint velocity to task 2 (removes the v/λ2 lag).
         rtol: relative singular-value threshold of every pseudo-inverse.
-        max_cable_velocity: saturation of |l̇_i| (m/s), uniform scaling.
+        max_cable_velocity: bound on |l̇_i| (m/s), met as ``saturation`` says.
+        saturation: how a command beyond ``max_cable_velocity`` is brought within it on the
+            path. ``"uniform"``: scaled as a whole (every task slowed by the same factor, the
+            direction of the twist kept; :func:`~cdprfollow.control.limits.saturate`).
+            ``"path"``: the path's progress slowed first — the secondary task's term and the
+            preview's feed-forward scaled by the largest s ∈ [0, 1] that fits
+            (:func:`~cdprfollow.control.limits.path_scale`), the trajectory's clock advanced
+            by s·dt, T1's decay (eq. 23) kept — and scaled as a whole only where T1 alone
+            exceeds the bound. ``"auto"``: ``"path"`` for a preview law, whose command at a
+            crease is mostly the turn that the path's own speed asks for, ``"uniform"``
+            otherwise (the paper's laws, hence the reproduction, unchanged).
         max_cable_acceleration: limit on |Δl̇_i|/dt (m/s²), uniform scaling.
         period: control period (s), used by the acceleration limit (an event-driven caller's
             updates closer together than this limit by the actual time between them).
@@ -161,6 +171,7 @@ class ControllerConfig:
     feedforward: bool = True
     rtol: float = control.DEFAULT_RTOL
     max_cable_velocity: float = 0.1
+    saturation: Literal["auto", "uniform", "path"] = "auto"
     max_cable_acceleration: float = 0.5
     period: float = 0.1
     v_max: float = 0.04
@@ -204,6 +215,9 @@ class ControllerConfig:
                                      "slack_tension", "tension_watch",
                                      "preflight_rotation_margin_deg"), positive=False)
         get_law(self.law)
+        if self.saturation not in ("auto", "uniform", "path"):
+            raise ModelError(f"ControllerConfig.saturation: expected 'auto', 'uniform' "
+                                     f"or 'path', got {self.saturation!r}")
 
 
 @dataclass(frozen=True)
@@ -245,6 +259,8 @@ class ControlOutput:
         waypoint: the current waypoint, if any.
         platform_pose: ʷT̂_p from the camera, if any.
         saturation: uniform scale applied by the velocity saturation (1: none).
+        path_scale: the share of the path's planned speed kept by ``saturation = "path"``
+            this tick (1: the planned speed).
         e3: internal-tension error (N), when the tension task runs.
         rate_limited: the acceleration limit scaled this command.
         sensors_in_use: mask of the distance sensors the law used.
@@ -267,6 +283,7 @@ class ControlOutput:
     camera_age: float = math.inf
     events: tuple[FaultEvent, ...] = ()
     held: bool = False
+    path_scale: float = 1.0
 
 
 def _cables(mask: np.ndarray) -> str:
@@ -384,6 +401,8 @@ class SurfaceFollowingController:
         """The last pre-flight check of a planned line, if any."""
         self.trajectory: StraightLineTrajectory | PathTrajectory | None = None
         self._remaining: np.ndarray | None = None  # vertices left when a path is interrupted
+        self._path_delay = 0.0  # how far the trajectory's clock is behind t (s)
+        self._path_scale = 1.0
         self.guard = StandoffGuard(self.sensor_positions, self.config.guard, self.config.beam)
         """The stand-off guard and the external stop (:mod:`cdprfollow.control.guard`)."""
         self.camera_gate = (CameraGate(self.config.camera_gate)
@@ -554,6 +573,7 @@ class SurfaceFollowingController:
             self._event(t, "path", "resumed", f"path: resumed, planned again from "
                         f"({position[0]:.3f}, {position[1]:.3f}, {position[2]:.3f}) m")
             self._interrupted = False
+        self._path_delay = 0.0
         if vertices is not None:
             self.trajectory = PathTrajectory(vertices, self._goal_pose[:3, :3], cfg.v_max,
                                              cfg.a_max, start_time=t,
@@ -639,15 +659,16 @@ class SurfaceFollowingController:
         from where the platform is when the inputs come back."""
         if self.trajectory is not None:
             if isinstance(self.trajectory, PathTrajectory):
-                self._remaining = self.trajectory.remaining_vertices(t)
+                self._remaining = self.trajectory.remaining_vertices(t - self._path_delay)
             self.trajectory = None
             self._interrupted = True
             self._degraded_pose = self._last_pose
 
     def _waypoint(self, t: float) -> tuple[Waypoint, Phase]:
         if self.trajectory is not None:
-            wp = self.trajectory.waypoint(t)
-            return wp, ("path" if t < self.trajectory.end_time else "arrived")
+            clock = t - self._path_delay  # the trajectory's clock (``saturation = "path"``)
+            wp = self.trajectory.waypoint(clock)
+            return wp, ("path" if clock < self.trajectory.end_time else "arrived")
         hold = self._degraded_pose if self._interrupted else self._hold_pose
         assert hold is not None
         wp = Waypoint(time=t, position=hold[:3, 3].copy(), rotation=hold[:3, :3].copy(),
@@ -775,7 +796,7 @@ class SurfaceFollowingController:
                                  record=phase == "path")
         u, e2, e3 = self._command(est)
         return self._finish(u, phase, e1_all, e2, waypoint, pose, e3, usable=usable,
-                            camera_age=camera_age)
+                            camera_age=camera_age, path_scale=self._path_scale)
 
     def _camera_fresh(self, t: float, camera_age: float) -> bool:
         """Whether the platform-tag estimate is fresh enough (an event when that changes)."""
@@ -838,19 +859,50 @@ class SurfaceFollowingController:
             est = encoder_estimate(self.robot, self.config.rtol, est, self.preview.pose)
         primary = (self.centroid_task if lost else self.distance_task).compute(est)
         secondary = self.pose_task.compute(est)
-        if self.preview is not None and not lost and est.phase == "path":
-            primary = self._preview_primary(est, primary, secondary, law)
-        u = law.velocity(self._law_context, est, primary, secondary)
         tension = self.tension_task.compute(est) if self.tension_task is not None else None
-        if tension is None or lost:
-            return u, secondary.error, None
-        u = control.kernel_task_velocity(u, est.kernel, tension.jacobian,
-                                         -self.config.tension_gain * tension.error,
-                                         rtol=self.config.rtol)
-        return u, secondary.error, tension.error
+        tension = None if lost else tension  # computed every tick (its refresh clock)
+        previewed = self.preview is not None and not lost and est.phase == "path"
+        ff = (self.preview.feedforward(est.distances, est.waypoint.velocity)
+              if previewed and self.preview is not None and est.waypoint is not None else None)
+
+        def command(progress: float) -> np.ndarray:
+            """l̇ with the path's progress scaled by ``progress`` (T2's term, ė1*)."""
+            t2 = secondary if progress == 1.0 else TaskValue(
+                secondary.error, secondary.jacobian, progress * secondary.regulated)
+            t1 = primary if ff is None else self._preview_primary(est, primary, t2, law,
+                                                                  progress * ff)
+            u = law.velocity(self._law_context, est, t1, t2)
+            if tension is None:
+                return u
+            return control.kernel_task_velocity(u, est.kernel, tension.jacobian,
+                                                -self.config.tension_gain * tension.error,
+                                                rtol=self.config.rtol)
+
+        u = command(1.0)
+        self._path_scale = 1.0
+        vmax = self.config.max_cable_velocity
+        if est.phase == "path" and self._slows_path(law) and float(np.abs(u).max()) > vmax:
+            still = command(0.0)
+            self._path_scale = path_scale(still, u, vmax)
+            u = still + self._path_scale * (u - still)  # affine in the progress
+            self._path_delay += (1.0 - self._path_scale) * self._dt
+        return u, secondary.error, None if tension is None else tension.error
+
+    def _slows_path(self, law: FusionLaw) -> bool:
+        """Whether ``saturation`` slows the path first for this law (``"auto"``: a preview
+        law)."""
+        mode = self.config.saturation
+        return mode == "path" or (mode == "auto" and law.preview)
+
+    @property
+    def path_delay(self) -> float:
+        """How far (s) the current trajectory's clock is behind the controller's: the time the
+        path has lost to ``saturation = "path"`` since it was planned (0 with uniform
+        saturation)."""
+        return self._path_delay
 
     def _preview_primary(self, est: Estimate, primary: TaskValue, secondary: TaskValue,
-                         law: FusionLaw) -> TaskValue:
+                         law: FusionLaw, ff: np.ndarray) -> TaskValue:
         """T1 of a preview law: its regulated error for the rates of the surface read so far.
 
         With ``map_interaction``, J1 is the interaction matrix of the surface the map gives
@@ -858,11 +910,11 @@ class SurfaceFollowingController:
         error the one for which the law gives ``J1 l̇ = −λ1 e1`` on it
         (:func:`~cdprfollow.control.laws.regulated_error_for`), damped by μ = ``map_damping``
         λ1 (by beam model) towards eq. (4) with the feed-forward; otherwise, or where that
-        matrix cannot be used, ``J1 l̇ = −λ1 e1 + ė1*`` with eq. (4) and the feed-forward.
+        matrix cannot be used, ``J1 l̇ = −λ1 e1 + ė1*`` with eq. (4) and the feed-forward
+        ``ff`` = ė1* (m/s; :meth:`PreviewModel.feedforward`, scaled with the path's progress).
         """
-        assert self.preview is not None and est.waypoint is not None
+        assert self.preview is not None
         lam = self.config.lambda1
-        ff = self.preview.feedforward(est.distances, est.waypoint.velocity)
         normals = self.preview.normals() if self.preview.config.map_interaction else None
         if normals is not None:
             try:
@@ -884,7 +936,7 @@ class SurfaceFollowingController:
     def _finish(self, u: np.ndarray, phase: Phase, e1: np.ndarray, e2: np.ndarray,
                 waypoint: Waypoint | None, pose: np.ndarray | None,
                 e3: np.ndarray | None = None, *, usable: np.ndarray | None = None,
-                camera_age: float = math.inf) -> ControlOutput:
+                camera_age: float = math.inf, path_scale: float = 1.0) -> ControlOutput:
         """Saturate, rate-limit and package the command (NaN/inf never leave here)."""
         cfg = self.config
         if not np.isfinite(u).all():
@@ -897,4 +949,4 @@ class SurfaceFollowingController:
         self._previous = u
         held = self.guard.stopped is not None and not u.any()
         return ControlOutput(u, phase, e1, e2, waypoint, pose, scale, e3, step_scale < 1.0,
-                             usable, camera_age, tuple(self._tick_events), held)
+                             usable, camera_age, tuple(self._tick_events), held, path_scale)

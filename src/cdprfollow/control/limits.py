@@ -5,7 +5,8 @@ the controller (:meth:`SurfaceFollowingController.update
 <cdprfollow.control.controller.SurfaceFollowingController.update>`) and the ROS 2 watchdog
 (:class:`cdprfollow.ros2.watchdog.CommandWatchdog`) use. Both bounds scale uniformly: the
 direction of the command (or of its change) is kept, hence the direction of the platform twist
-and the priority between tasks.
+and the priority between tasks. :func:`path_scale` is the other way to meet the velocity bound:
+slow the path first, the main task's decay kept (``ControllerConfig.saturation = "path"``).
 """
 
 from __future__ import annotations
@@ -63,6 +64,47 @@ def saturate(velocity: ArrayLike, max_abs: float | ArrayLike) -> tuple[Array, fl
         return v.copy(), 1.0
     scale = float(np.min(bound[over] / mag[over]))
     return v * scale, scale
+
+
+def path_scale(still: ArrayLike, moving: ArrayLike, max_abs: float) -> float:
+    """The largest s in [0, 1] with every |l̇_i(s)| ≤ max_abs, l̇(s) = still + s (moving − still).
+
+    The command of a prioritised law is affine in the path's progress: ``moving`` is the
+    command with the path at its planned speed, ``still`` the one with the path stopped (its
+    feed-forward and the secondary task's term zero, the main task's decay unchanged). s is how
+    much of the planned speed fits within the bound: 1 when ``moving`` does, 0 when even
+    ``still`` does not (the caller then scales ``still`` uniformly, :func:`saturate`).
+
+    Args:
+        still: the command with the path stopped (m/s), shape (m,).
+        moving: the command with the path at its planned speed (m/s), shape (m,).
+        max_abs: bound (m/s), finite and > 0.
+
+    Returns:
+        s, in [0, 1].
+
+    Raises:
+        ModelError: shapes that differ, a non-finite command or a bound that is not finite
+            and > 0.
+    """
+    a = np.asarray(still, dtype=np.float64)
+    b = np.asarray(moving, dtype=np.float64)
+    if a.shape != b.shape:
+        raise ModelError(f"path_scale: still must have the shape of moving {b.shape}, got "
+                         f"{a.shape}")
+    bound = _gain("path_scale", "max_abs", max_abs)
+    _require_finite("path_scale", "still", a)
+    _require_finite("path_scale", "moving", b)
+    if not a.size or float(np.abs(b).max()) <= bound:
+        return 1.0
+    if float(np.abs(a).max()) >= bound:
+        return 0.0
+    d = b - a
+    moves = np.abs(d) > 0.0
+    # per cable, the s at which a + s d reaches the bound on the side d points to (> 0, as
+    # |a_i| < bound)
+    reach = (np.sign(d[moves]) * bound - a[moves]) / d[moves]
+    return float(np.clip(reach.min(), 0.0, 1.0))
 
 
 def limit_step(previous: ArrayLike, target: ArrayLike,

@@ -145,6 +145,13 @@ class PreviewConfig:
             Needs ``echo_cone``. On by default: over the cylinder the mean-of-beams RMS
             deviation falls from 0.5 to 0.2 mm, at a crease the trailing beams meet the ramp
             where it is (docs/studies.md, "Following while moving: routes").
+        echo_replace: with ``echo_points``, how many of a beam's previous readings are placed
+            again, on the ray of their nearest echo under the beam's newest slope, each time
+            it gives a new reading. A reading is placed with the slope of the tick before it,
+            which lags a crease by a reading or two: the leading beam's first readings on a
+            ramp went on its axis, 13 mm before the ramp, and the trailing beams, which fit on
+            those points, met the ramp early (1–2.5 mm too far off the floor on `cogiro`).
+            0: each reading placed once.
     """
 
     window: float = 0.008
@@ -170,6 +177,7 @@ class PreviewConfig:
     map_interaction: bool = True
     map_damping: float | None = None
     echo_points: bool = True
+    echo_replace: int = 2
 
     def __post_init__(self) -> None:
         for name in ("window", "reach", "across", "min_spread", "change_window",
@@ -205,6 +213,9 @@ class PreviewConfig:
         if not (isinstance(self.change_readings, int) and self.change_readings >= 1):
             raise ModelError(f"PreviewConfig.change_readings: expected an integer >= 1, got "
                              f"{self.change_readings!r}")
+        if not (isinstance(self.echo_replace, int) and self.echo_replace >= 0):
+            raise ModelError(f"PreviewConfig.echo_replace: expected an integer >= 0, got "
+                             f"{self.echo_replace!r}")
         if not (isinstance(self.capacity, int) and self.capacity >= 8):
             raise ModelError(f"PreviewConfig.capacity: expected an integer >= 8, got "
                              f"{self.capacity!r}")
@@ -466,6 +477,9 @@ class PreviewModel:
         self.sources = np.zeros(0, dtype=int)
         """The sensor (0-based) that gave each point."""
         self.echo_points = np.zeros((0, 3))
+        self._origins = np.zeros((0, 3))  # each point's sensor origin, beam axis, reading
+        self._axes = np.zeros((0, 3))
+        self._readings = np.zeros(0)
         """The same readings placed on their nearest echo's ray (``echo_points``), F_e (m)."""
         self.last_slopes: Array | None = None
         """g_i of the last :meth:`feedforward` (NaN where unknown), None without motion."""
@@ -502,7 +516,9 @@ class PreviewModel:
         A reading is new when its stamp is later than the last one added (every usable
         reading when there are no stamps). Its point uses the encoder pose interpolated to the
         reading's stamp between the last two ticks (translation; the rotation of the tick).
-        Without encoder lengths nothing is added.
+        Its echo point (``echo_points``) uses its beam's slope of the last tick, and the beam's
+        last ``echo_replace`` echo points are placed again with it. Without encoder lengths
+        nothing is added.
         """
         if lengths is None or not np.isfinite(lengths).all():
             return
@@ -527,12 +543,31 @@ class PreviewModel:
         r = pose[:3, :3]
         o = origin + self.sensor_positions[idx] @ r.T
         q = o + distances[idx, None] * r[:, 2]
+        self._replace_echoes(idx)
         self._stamps[idx] = st[idx]
         cap = self.config.capacity
         self.points = np.vstack((self.points, q))[-cap:]
         self.sources = np.concatenate((self.sources, idx))[-cap:]
         echo = o + distances[idx, None] * self._echo_rays(idx, r)
         self.echo_points = np.vstack((self.echo_points, echo))[-cap:]
+        self._origins = np.vstack((self._origins, o))[-cap:]
+        self._axes = np.vstack((self._axes, np.repeat(r[None, :, 2], idx.size, axis=0)))[-cap:]
+        self._readings = np.concatenate((self._readings, distances[idx]))[-cap:]
+
+    def _replace_echoes(self, beams: NDArray[np.intp]) -> None:
+        """Place the last ``echo_replace`` readings of each of ``beams`` again on their
+        nearest echo's ray under the beam's newest slope (``last_slopes``), each with the beam
+        axis it was read along."""
+        cone, g, k = self.config.echo_cone, self.last_slopes, self.config.echo_replace
+        if cone is None or g is None or not self.config.echo_points or k == 0:
+            return
+        for i in beams:
+            if not np.isfinite(g[i]):
+                continue
+            normal = _line_normal(float(g[i]), self._direction)
+            for j in np.flatnonzero(self.sources == i)[-k:]:
+                self.echo_points[j] = self._origins[j] + self._readings[j] * nearest_echo_rays(
+                    self._axes[j], normal, cone)
 
     def slopes(self, distances: Array, direction: Array) -> Array:
         """g_i under each beam's current footprint (NaN where unknown); the leading beam's (its

@@ -156,7 +156,7 @@ def controller_config(s: Scenario) -> ControllerConfig:
         gain_ratio=s.task.gain_ratio, law=s.task.law, interaction=s.task.interaction,
         beam="normal" if s.sensors.kind == "ultrasonic" else "ray",
         feedforward=s.task.feedforward, rtol=s.task.rtol,
-        max_cable_velocity=s.control.max_cable_velocity,
+        max_cable_velocity=s.control.max_cable_velocity, saturation=s.control.saturation,
         max_cable_acceleration=s.control.max_cable_acceleration, period=s.control.period,
         v_max=s.trajectory.v_max, a_max=s.trajectory.a_max,
         waypoint_period=s.trajectory.waypoint_period, path_start_time=s.trajectory.start_time,
@@ -547,8 +547,8 @@ BUILD_STEPS: dict[str, tuple[str, ...]] = {
     "world": ("control.tension.noise_std", "faults"),
     "controller": (_section("task", "desired_distance gain_ratio law interaction rtol "
                                     "settling_time settling_band")
-                   + _section("control", "period max_cable_velocity max_cable_acceleration "
-                                         "tension.gain")
+                   + _section("control", "period max_cable_velocity saturation "
+                                         "max_cable_acceleration tension.gain")
                    + _section("trajectory", "v_max a_max waypoint_period start_time path "
                                             "points rectangle spacing raster_axis")
                    + _section("safety", "max_rate jump_tolerance max_relative_jump stuck_time "

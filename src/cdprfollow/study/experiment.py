@@ -345,13 +345,14 @@ class _CommandCounter:
     """``on_tick`` callback counting saturated and rate-limited commands (then chaining)."""
 
     def __init__(self, chained: Any = None) -> None:
-        self.ticks = self.saturated = self.rate_limited = 0
+        self.ticks = self.saturated = self.rate_limited = self.path_slowed = 0
         self.chained = chained
 
     def __call__(self, t: float, out: Any) -> None:
         self.ticks += 1
         self.saturated += out.saturation < 1.0
         self.rate_limited += out.rate_limited
+        self.path_slowed += out.path_scale < 1.0
         if self.chained is not None:
             self.chained(t, out)
 
@@ -376,6 +377,8 @@ def safety_metrics(controller: SurfaceFollowingController,
     if counts is not None and counts.ticks:
         out["saturated_ticks"] = counts.saturated
         out["rate_limited_ticks"] = counts.rate_limited
+        out["path_slowed_ticks"] = counts.path_slowed
+    out["path_delay_s"] = controller.path_delay
     return out
 
 
@@ -489,6 +492,10 @@ def safety_notes(s: Scenario, m: dict[str, Any]) -> list[str]:
     if "saturated_ticks" in m:
         notes.append(f"Commands scaled by the velocity limit on {m['saturated_ticks']} ticks and "
                      f"by the acceleration limit on {m['rate_limited_ticks']} ticks.")
+    if m.get("path_slowed_ticks"):
+        notes.append(f"The path slowed within the velocity limit (`control.saturation`) on "
+                     f"{m['path_slowed_ticks']} ticks: it ran {m['path_delay_s']:.2f} s behind "
+                     f"its planned profile at the end.")
     return notes
 
 

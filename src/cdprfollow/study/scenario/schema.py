@@ -452,8 +452,14 @@ class ControlConfig:
                        "distance reading and camera frame are used at each tick (1/30 s, the "
                        "camera's rate, gives nearly the same metrics)", "derived",
                        minimum=0.0, exclusive_minimum=True)
-    max_cable_velocity: float = _f(0.10, "m/s", "saturation of each cable velocity (uniform "
-                                   "scaling)", "chosen", minimum=0.0, exclusive_minimum=True)
+    max_cable_velocity: float = _f(0.10, "m/s", "saturation of each cable velocity (as "
+                                   "`saturation` says)", "chosen", minimum=0.0,
+                                   exclusive_minimum=True)
+    saturation: Literal["auto", "uniform", "path"] = _f(
+        "auto", "-", "a command beyond `max_cable_velocity` on the path: `uniform` scales it "
+        "as a whole (every task slowed alike); `path` slows the path's progress first (its "
+        "clock, the secondary task and the preview's feed-forward), the distance task's decay "
+        "kept; `auto`: `path` with `gpm-preview`, `uniform` otherwise", "chosen")
     max_cable_acceleration: float = _f(0.5, "m/s²", "limit on the change of the command "
                                        "(uniform scaling)", "chosen", minimum=0.0,
                                        exclusive_minimum=True)
