@@ -30,6 +30,7 @@ _EXPORTS: dict[str, str] = {
     "gpm_velocity": "control",
     "classic_gpm_velocity": "control",
     "saturate": "control",
+    "path_scale": "control",
     # robots and surfaces
     "Cdpr": "model.cdpr",
     "acrobot": "model.robots",
@@ -109,7 +110,7 @@ def __dir__() -> list[str]:
 if TYPE_CHECKING:  # for type checkers and IDEs: the same names, imported eagerly
     from cdprfollow.model.cdpr import Cdpr
     from cdprfollow.study.compare import run_compare
-    from cdprfollow.control import classic_gpm_velocity, gpm_velocity, saturate
+    from cdprfollow.control import classic_gpm_velocity, gpm_velocity, path_scale, saturate
     from cdprfollow.control.controller import (ControllerConfig, ControlOutput, Measurements,
                                        SurfaceFollowingController)
     from cdprfollow.errors import (CdprFollowError, ConvergenceError, InfeasibleError,

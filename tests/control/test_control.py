@@ -503,6 +503,37 @@ def test_saturate_per_cable_bounds_and_validation() -> None:
         control.saturate([np.nan], 1.0)
 
 
+@given(st.lists(st.tuples(st.floats(-0.3, 0.3), st.floats(-0.3, 0.3)), min_size=1, max_size=8),
+       st.floats(0.01, 0.2))
+@settings(max_examples=200, deadline=None, derandomize=True)
+def test_path_scale_is_the_largest_progress_within_the_bound(pairs: list, bound: float) -> None:
+    """s in [0, 1], still + s (moving − still) within the bound, and no larger s is (unless
+    s = 1); 0 exactly when the stopped path's command alone exceeds it."""
+    still, moving = (np.array(c) for c in zip(*pairs))
+    s = control.path_scale(still, moving, bound)
+    assert 0.0 <= s <= 1.0
+    if np.abs(still).max() >= bound and np.abs(moving).max() > bound:
+        assert s == 0.0
+        return
+    assert np.all(np.abs(still + s * (moving - still)) <= bound * (1 + 1e-12))
+    if s < 1.0:
+        beyond = still + min(1.0, s + 1e-9) * (moving - still)
+        assert np.abs(beyond).max() > bound * (1 - 1e-12)
+
+
+def test_path_scale_keeps_a_command_within_the_bound_and_validates() -> None:
+    assert control.path_scale([0.01, 0.0], [0.05, -0.02], 0.1) == 1.0
+    # cable 1 reaches 0.1 at s = 0.5, cable 2 reaches −0.1 at s = 0.75
+    assert control.path_scale([0.0, 0.05], [0.2, -0.15], 0.1) == pytest.approx(0.5)
+    assert control.path_scale([0.12, 0.0], [0.2, 0.0], 0.1) == 0.0
+    with pytest.raises(ModelError, match="shape"):
+        control.path_scale([0.0], [0.0, 0.1], 0.1)
+    with pytest.raises(ModelError, match="max_abs"):
+        control.path_scale([0.0], [0.1], 0.0)
+    with pytest.raises(ModelError, match="moving"):
+        control.path_scale([0.0], [np.inf], 0.1)
+
+
 def test_rate_limit() -> None:
     prev = np.array([0.1, -0.1, 0.0])
     new = np.array([0.5, -0.1, 0.2])

@@ -76,7 +76,7 @@ def test_primary_task_is_exact_and_tension_task_equals_the_stack(settled) -> Non
     e2_eff[:3] -= out.waypoint.velocity / (cfg.lambda1 * cfg.gain_ratio)
     stack = control.stack_of_tasks(
         [j1, j2, j3],
-        [-cfg.lambda1 * out.e1, -cfg.lambda1 * cfg.gain_ratio * e2_eff, -cfg.tension_gain * e3])
+        [-cfg.lambda1 * out.e1, -cfg.lambda1 * cfg.gain_ratio * e2_eff, -twin.tension_gain * e3])
     np.testing.assert_allclose(out.cable_velocity, stack, atol=1e-9)
 
 
@@ -323,7 +323,7 @@ def test_synthetic_tension_level_equals_the_stack_of_tasks() -> None:
     cfg = ctrl.config
     stack = control.stack_of_tasks(
         [j1, j2, j3], [-cfg.lambda1 * out.e1, -cfg.lambda1 * cfg.gain_ratio * out.e2,
-                       -cfg.tension_gain * out.e3])
+                       -ctrl.tension_gain * out.e3])
     np.testing.assert_allclose(out.cable_velocity, stack, atol=1e-9)
     np.testing.assert_allclose(ctrl.tension_task.basis.T @ (tensions - ctrl.tension_task.target),
                                out.e3, atol=1e-12)
@@ -396,3 +396,14 @@ def test_tension_task_refresh_periods() -> None:
     assert task.target is not target_first              # target due
     with pytest.raises(ModelError, match="update_period"):
         TensionTask(robot, 1e-6, float("nan"), 1.0)
+
+
+def test_the_tension_gain_follows_the_law_unless_it_is_given() -> None:
+    """λ3: 2/s with the paper's laws, 5/s with the preview law (``TENSION_GAIN``); a given
+    value is kept whatever the law; a bad one is refused."""
+    from cdprfollow.control.controller import TENSION_GAIN
+    assert synthetic(ControllerConfig()).tension_gain == TENSION_GAIN[False] == 2.0
+    assert synthetic(ControllerConfig(law="gpm-preview")).tension_gain == TENSION_GAIN[True] == 5.0
+    assert synthetic(ControllerConfig(law="gpm-preview", tension_gain=3.0)).tension_gain == 3.0
+    with pytest.raises(ModelError, match="tension_gain"):
+        ControllerConfig(tension_gain=-1.0)

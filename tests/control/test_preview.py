@@ -517,3 +517,63 @@ def test_feedforward_with_the_cone_cancels_the_edge_ray_reading(alpha_deg: float
     assert plain[0] == pytest.approx(-rate * np.cos(a - c), rel=1e-8)
     g = np.array([np.tan(np.radians(3.0)), np.nan])
     assert np.array_equal(feedforward_rates(g, v, 0.0, cone=c), feedforward_rates(g, v, 0.0))
+
+
+def _leader_echo_errors(config: PreviewConfig) -> np.ndarray:
+    """Distances (m) between the map's echo points of the leading beam and the true echoes of
+    its readings (the simulator's cone, noise-free), for the readings within 30 mm past the
+    crease of the default scene; a level platform moving along +y_w at 4 mm per tick."""
+    from cdprfollow.model.robots import acrobot
+    from cdprfollow.sim.sensors.distance import DistanceSensorArray
+    from cdprfollow.sim.surfaces.composite import fuselage_scene
+    robot, surface = acrobot(), fuselage_scene()
+    layout = np.array([[0.0, -0.07, 0.0], [0.0606, 0.035, 0.0], [-0.0606, 0.035, 0.0]])
+    sensors = DistanceSensorArray(layout, rng=np.random.default_rng(0),
+                                  calibration_offsets=np.zeros(3))
+    model = preview.PreviewModel(robot, layout, config)
+    truth = []
+    for k in range(45):
+        t, pose = 0.1 * k, _level(0.42 + 0.004 * k, 0.2)
+        s = sensors.true_distances(pose, surface)
+        truth.append(sensors.echo_points(pose, surface)[0])
+        lengths, _ = robot.inverse_kinematics(pose)
+        model.observe(t, s, np.ones(3, dtype=bool), np.full(3, t), lengths, None, pose)
+        model.feedforward(s, np.array([0.0, 0.04, 0.0]))
+    truth = np.asarray(truth)
+    mine = model.echo_points[model.sources == 0]     # one reading of sensor 1 per tick
+    ramp = (truth[:, 1] > 0.55) & (truth[:, 1] < 0.58)
+    return np.linalg.norm(mine[ramp] - truth[ramp], axis=1)
+
+
+def test_the_leading_beams_first_ramp_readings_are_placed_again_on_their_echoes() -> None:
+    """Over a 25° crease a 4° cone's echo jumps 13 mm ahead of the axis before the leading
+    beam's slope says so: its first readings on the ramp go on the axis (the slope of the
+    tick before is the floor's), off their echoes by about that much, and the trailing beams,
+    fitted on these points, would meet the ramp early. Placed again with the newest slope
+    (``echo_replace`` = 2) every one lies on its echo."""
+    placed_once = _leader_echo_errors(PreviewConfig(echo_replace=0))
+    assert placed_once.max() > 0.01
+    assert _leader_echo_errors(PreviewConfig()).max() < 1e-3
+
+
+def _cogiro_seed_12(saturation: str) -> dict:
+    from cdprfollow.study.experiment import run_experiment
+    from cdprfollow.study.scenario.loading import load_scenario
+    scenario = load_scenario("cogiro", ["initial.position=[1.3,0.37,0.25]",
+                                        f"control.saturation={saturation}"], seed=12)
+    return run_experiment(scenario, None, make_figures=False).metrics
+
+
+def test_a_large_platform_slows_its_path_at_the_crease_instead_of_its_main_task() -> None:
+    """`cogiro` (1 m platform, anchors 1.2 m from its origin) turns onto the ramp at about
+    v tan 25° / 0.105 m ≈ 0.18 rad/s while its sensors straddle the crease, ≈ 0.2 m/s of
+    cable, twice the bound. Scaled as a whole, that command halves the main task's decay
+    too: on seed 12 the mean distance error leaves the reconvergence band at the leading
+    beam's crossing and again at the trailing beams', 2.2 s apart. With the path slowed
+    first (`auto` for `gpm-preview`) it is back within 0.1 s, the path 0.7 s late."""
+    path = _cogiro_seed_12("auto")
+    assert path["reconvergence_time_s"] <= 1.0
+    assert 0.1 < path["path_delay_s"] < 2.0 and path["path_slowed_ticks"] > 0
+    assert path["completed"]
+    uniform = _cogiro_seed_12("uniform")
+    assert uniform["reconvergence_time_s"] > 2.0 and uniform["path_delay_s"] == 0.0

@@ -16,7 +16,8 @@ rate limit), :mod:`~cdprfollow.control.estimate` (the per-tick estimate the task
 from cdprfollow.control.batch import gpm_velocity_batch
 from cdprfollow.control.laws import (DEFAULT_RTOL, classic_gpm_velocity, gpm_velocity,
                                      regulated_error_for, stack_of_tasks, truncated_pinv)
-from cdprfollow.control.limits import rate_limit, saturate
+from cdprfollow.control.limits import path_scale, rate_limit, saturate
 
 __all__ = ["DEFAULT_RTOL", "classic_gpm_velocity", "gpm_velocity", "gpm_velocity_batch",
-           "rate_limit", "regulated_error_for", "saturate", "stack_of_tasks", "truncated_pinv"]
+           "path_scale", "rate_limit", "regulated_error_for", "saturate", "stack_of_tasks",
+           "truncated_pinv"]

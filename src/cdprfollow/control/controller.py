@@ -73,6 +73,15 @@ LAWS = LAW_NAMES
 those of the registry :data:`cdprfollow.control.fusion.LAWS`."""
 
 
+TENSION_GAIN = {False: 2.0, True: 5.0}
+"""λ3 (1/s) when ``ControllerConfig.tension_gain`` is None, by whether the law has a preview.
+2/s is the value the paper's reproduction was measured with. A preview law turns the platform
+onto a crease within about a second instead of about three; the commands' incompatibility with
+the true geometry then changes the internal tensions faster than a 2/s decay follows (default
+scene, `gpm-preview`, seeds 0–19: lowest true tension 1.15 N at 2/s, 2.10 N at 5/s, the motion
+metrics within 0.02 mm; docs/faults.md, "How fast the tension task must be")."""
+
+
 @dataclass(frozen=True)
 class ControllerConfig:
     """Gains, limits and planning parameters of :class:`SurfaceFollowingController`.
@@ -114,7 +123,8 @@ class ControllerConfig:
         path_start_time: when the path starts (s); before it the platform holds above the
             start tag.
         tension_task: regulate the internal tensions from measured tensions (3rd priority).
-        tension_gain: λ3 (1/s).
+        tension_gain: λ3 (1/s); None: :data:`TENSION_GAIN` of the law (2/s, 5/s with a preview
+            law).
         tension_update_period: how often (s) the tension task's cable model (forward
             kinematics of the winch lengths) is refreshed.
         tension_target_period: how often (s) the target tension distribution (an LP) is
@@ -179,7 +189,7 @@ class ControllerConfig:
     waypoint_period: float = 0.1
     path_start_time: float = 8.0
     tension_task: bool = True
-    tension_gain: float = 2.0
+    tension_gain: float | None = None
     tension_update_period: float = 0.5
     tension_target_period: float = 2.0
     tension_watch: float = 1.5
@@ -208,13 +218,15 @@ class ControllerConfig:
         require_finite_fields(self, (
             "desired_distance", "lambda1", "gain_ratio", "rtol", "max_cable_velocity",
             "max_cable_acceleration", "period", "v_max", "a_max", "waypoint_period",
-            "tension_gain", "preflight_spacing", "start_tolerance", "start_timeout",
+            "preflight_spacing", "start_tolerance", "start_timeout",
             "max_wait", "ivw_distance_std", "ivw_camera_position_std", "ivw_camera_rotation_std",
             "distance_std", "echo_cone"), positive=True)
         require_finite_fields(self, ("preflight_position_margin", "tension_margin",
                                      "slack_tension", "tension_watch",
                                      "preflight_rotation_margin_deg"), positive=False)
         get_law(self.law)
+        if self.tension_gain is not None:
+            require_finite_fields(self, ("tension_gain",), positive=True)
         if self.saturation not in ("auto", "uniform", "path"):
             raise ModelError(f"ControllerConfig.saturation: expected 'auto', 'uniform' "
                                      f"or 'path', got {self.saturation!r}")
@@ -875,7 +887,7 @@ class SurfaceFollowingController:
             if tension is None:
                 return u
             return control.kernel_task_velocity(u, est.kernel, tension.jacobian,
-                                                -self.config.tension_gain * tension.error,
+                                                -self.tension_gain * tension.error,
                                                 rtol=self.config.rtol)
 
         u = command(1.0)
@@ -893,6 +905,12 @@ class SurfaceFollowingController:
         law)."""
         mode = self.config.saturation
         return mode == "path" or (mode == "auto" and law.preview)
+
+    @property
+    def tension_gain(self) -> float:
+        """λ3 (1/s): ``ControllerConfig.tension_gain``, or :data:`TENSION_GAIN` of the law."""
+        gain = self.config.tension_gain
+        return TENSION_GAIN[self.law.preview] if gain is None else float(gain)
 
     @property
     def path_delay(self) -> float:

@@ -160,7 +160,8 @@ def controller_config(s: Scenario) -> ControllerConfig:
         max_cable_acceleration=s.control.max_cable_acceleration, period=s.control.period,
         v_max=s.trajectory.v_max, a_max=s.trajectory.a_max,
         waypoint_period=s.trajectory.waypoint_period, path_start_time=s.trajectory.start_time,
-        tension_task=s.control.tension.enabled, tension_gain=s.control.tension.gain,
+        tension_task=s.control.tension.enabled,
+        tension_gain=None if s.control.tension.gain == "auto" else s.control.tension.gain,
         monitor=MonitorConfig(
             min_range=s.sensors.min_range, max_range=s.sensors.max_range,
             max_rate=s.safety.max_rate, jump_tolerance=s.safety.jump_tolerance,

@@ -437,8 +437,12 @@ class TensionTaskConfig:
 
     enabled: bool = _f(True, "-", "regulate the self-stress (ker Aᵀ) towards the tension "
                        "distribution of largest margin, from measured tensions", "chosen")
-    gain: float = _f(2.0, "1/s", "λ3, decay rate of the internal-tension error", "chosen",
-                     minimum=0.0, exclusive_minimum=True)
+    gain: float | Literal["auto"] = _f(
+        "auto", "1/s", "λ3, decay rate of the internal-tension error; `auto`: 2/s with the "
+        "paper's laws (the value its reproduction was measured with), 5/s with `gpm-preview`, "
+        "whose turn onto a crease moves the load between the cables within a second (docs/"
+        "faults.md, \"How fast the tension task must be\")", "chosen", minimum=0.0,
+        exclusive_minimum=True)
     noise_std: float = _f(0.2, "N", "noise of the winch tension measurement", "chosen",
                           minimum=0.0)
 

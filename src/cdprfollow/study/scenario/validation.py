@@ -37,14 +37,15 @@ def _convert(value: Any, tp: Any, path: str, meta: dict[str, Any]) -> Any:
         arms = typing.get_args(tp)
         lists = [a for a in arms if typing.get_origin(a) is list]
         others = [a for a in arms if typing.get_origin(a) is not list]
-        arm = lists[0] if isinstance(value, list) and lists else (others or lists)[0]
-        try:
-            return _convert(value, arm, path, meta)
-        except ScenarioError:
-            if isinstance(value, list) or (others and isinstance(value, (int, float))):
-                raise  # the right kind of value, out of range: say so
-            raise ScenarioError(f"{path}: expected {_type_name(tp)}, "
-                                f"got {_describe(value)}") from None
+        candidates = lists if isinstance(value, list) and lists else (others or lists)
+        for arm in candidates:  # a number or a name ("auto"): each arm in order
+            try:
+                return _convert(value, arm, path, meta)
+            except ScenarioError:
+                if isinstance(value, list) or (arm is float and isinstance(value, (int, float))
+                                               and not isinstance(value, bool)):
+                    raise  # the right kind of value, out of range: say so
+        raise ScenarioError(f"{path}: expected {_type_name(tp)}, got {_describe(value)}")
     if origin is Literal:
         allowed = typing.get_args(tp)
         if value not in allowed:
