@@ -228,8 +228,8 @@ class ControllerConfig:
         if self.tension_gain is not None:
             require_finite_fields(self, ("tension_gain",), positive=True)
         if self.saturation not in ("auto", "uniform", "path"):
-            raise ModelError(f"ControllerConfig.saturation: expected 'auto', 'uniform' "
-                                     f"or 'path', got {self.saturation!r}")
+            raise ModelError(f"ControllerConfig.saturation: expected 'auto', 'uniform' or "
+                             f"'path', got {self.saturation!r}")
 
 
 @dataclass(frozen=True)
@@ -874,8 +874,9 @@ class SurfaceFollowingController:
         tension = self.tension_task.compute(est) if self.tension_task is not None else None
         tension = None if lost else tension  # computed every tick (its refresh clock)
         previewed = self.preview is not None and not lost and est.phase == "path"
-        ff = (self.preview.feedforward(est.distances, est.waypoint.velocity)
-              if previewed and self.preview is not None and est.waypoint is not None else None)
+        ff = None  # ė1* (m/s), computed once: the map's state advances with it
+        if previewed and self.preview is not None and est.waypoint is not None:
+            ff = self.preview.feedforward(est.distances, est.waypoint.velocity)
 
         def command(progress: float) -> np.ndarray:
             """l̇ with the path's progress scaled by ``progress`` (T2's term, ė1*)."""
