@@ -407,3 +407,22 @@ def test_the_tension_gain_follows_the_law_unless_it_is_given() -> None:
     assert synthetic(ControllerConfig(law="gpm-preview", tension_gain=3.0)).tension_gain == 3.0
     with pytest.raises(ModelError, match="tension_gain"):
         ControllerConfig(tension_gain=-1.0)
+
+
+def _cylinder_start(rate: str) -> dict:
+    from pathlib import Path
+    from cdprfollow.study.experiment import run_experiment
+    scene = Path(__file__).resolve().parents[2] / "examples" / "surfaces" / "cylinder.toml"
+    scenario = load_scenario(str(scene), [f"control.start_turn_rate={rate}"], seed=19)
+    return run_experiment(scenario, None, make_figures=False).metrics
+
+
+def test_the_start_up_turn_onto_a_flank_keeps_the_cables_above_their_margin() -> None:
+    """The cylinder's platform starts level above its 20° flank: eq. (23) would turn it at
+    22°/s, and a true tension falls from 4.6 to 1.1 N within two ticks (seed 19), below the
+    2 N margin, before any tension measurement can act. Turned at ≤ 0.15 rad/s it stays
+    above 2.5 N, and the settling time stays within its check (2.5–4.5 s)."""
+    limited = _cylinder_start("0.15")
+    assert limited["tension_min_n"] > 2.5
+    assert 2.5 <= limited["settling_time_s"] <= 4.5
+    assert _cylinder_start("inf")["tension_min_n"] < 2.0

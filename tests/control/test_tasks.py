@@ -524,3 +524,30 @@ def test_cone_model_input_checks() -> None:
         distance_interaction_matrix(SENSORS, n, np.full(3, 0.2), beam="normal", cone=2.0)
     with pytest.raises(ModelError, match="distances"):
         distance_interaction_matrix(SENSORS, n, beam="normal", cone=0.07)
+
+
+@given(st.lists(st.floats(-0.05, 0.05), min_size=3, max_size=6), st.floats(0.0, 0.6),
+       st.floats(0.05, 0.5))
+@settings(max_examples=100, deadline=None, derandomize=True)
+def test_turn_limited_slows_the_turn_and_keeps_the_height(r: list, tilt: float,
+                                                          max_rate: float) -> None:
+    """The mean of r (the height's rate) is kept; its differences (the turn) are scaled by
+    max_rate / (λ1 θ) where λ1 θ exceeds max_rate, and untouched otherwise."""
+    from cdprfollow.control.tasks import turn_limited
+    lam = 1.15
+    got = turn_limited(r, tilt, lam, max_rate)
+    r = np.asarray(r)
+    assert got.mean() == pytest.approx(r.mean(), abs=1e-15)
+    scale = min(1.0, max_rate / (lam * tilt)) if tilt > 0 else 1.0
+    np.testing.assert_allclose(got - got.mean(), scale * (r - r.mean()), atol=1e-15)
+
+
+def test_turn_limited_refuses_bad_inputs_and_leaves_small_tilts_alone() -> None:
+    from cdprfollow.control.tasks import turn_limited
+    r = np.array([0.01, -0.02, 0.03])
+    np.testing.assert_array_equal(turn_limited(r, 0.1, 1.15, 0.15), r)   # 0.115 rad/s
+    np.testing.assert_array_equal(turn_limited(r, 0.3, 1.15, np.inf), r)
+    for tilt, lam, rate in ((-0.1, 1.0, 0.1), (np.nan, 1.0, 0.1), (0.1, 0.0, 0.1),
+                            (0.1, 1.0, 0.0)):
+        with pytest.raises(ModelError, match="turn_limited"):
+            turn_limited(r, tilt, lam, rate)

@@ -58,7 +58,7 @@ from cdprfollow.control.preflight import (PreflightResult, check_line, check_ori
 from cdprfollow.control.preview import (PreviewConfig, PreviewModel, encoder_estimate,
                                        map_damping_for)
 from cdprfollow.control.tasks import (CentroidDistanceTask, DistanceTask, PoseTask, TaskValue,
-                                     distance_interaction_matrix)
+                                     distance_interaction_matrix, estimate_plane, turn_limited)
 from cdprfollow.control.tension import TensionTask
 from cdprfollow.control.trajectory import (PathSpec, PathTrajectory, StraightLineTrajectory,
                                            Waypoint, target_pose_from_tag)
@@ -115,6 +115,12 @@ class ControllerConfig:
             crease is mostly the turn that the path's own speed asks for, ``"uniform"``
             otherwise (the paper's laws, hence the reproduction, unchanged).
         max_cable_acceleration: limit on |Δl̇_i|/dt (m/s²), uniform scaling.
+        start_turn_rate: the largest rate (rad/s) at which T1 turns the platform while it holds
+            above the start (phase ``hold``; :func:`~cdprfollow.control.tasks.turn_limited`):
+            eq. (23) turns a platform tilted by θ against the surface at λ1 θ, 22°/s at 20°, and
+            the self-stress the turn's incompatibility with the true geometry puts in the
+            cables comes faster than the tension task follows (a true tension fell from 4.6 to
+            1.1 N within two ticks on the cylinder's flank). ``inf``: eq. (23) unchanged.
         period: control period (s), used by the acceleration limit (an event-driven caller's
             updates closer together than this limit by the actual time between them).
         v_max: cruise speed of the path (m/s).
@@ -183,6 +189,7 @@ class ControllerConfig:
     max_cable_velocity: float = 0.1
     saturation: Literal["auto", "uniform", "path"] = "auto"
     max_cable_acceleration: float = 0.5
+    start_turn_rate: float = 0.15
     period: float = 0.1
     v_max: float = 0.04
     a_max: float = 0.04
@@ -221,6 +228,9 @@ class ControllerConfig:
             "preflight_spacing", "start_tolerance", "start_timeout",
             "max_wait", "ivw_distance_std", "ivw_camera_position_std", "ivw_camera_rotation_std",
             "distance_std", "echo_cone"), positive=True)
+        if not (isinstance(self.start_turn_rate, (int, float)) and self.start_turn_rate > 0.0):
+            raise ModelError(f"ControllerConfig.start_turn_rate: expected a rate > 0 (rad/s) or "
+                             f"inf, got {self.start_turn_rate!r}")
         require_finite_fields(self, ("preflight_position_margin", "tension_margin",
                                      "slack_tension", "tension_watch",
                                      "preflight_rotation_margin_deg"), positive=False)
@@ -870,6 +880,8 @@ class SurfaceFollowingController:
         if self.preview is not None and self.preview.config.encoder_jacobian:
             est = encoder_estimate(self.robot, self.config.rtol, est, self.preview.pose)
         primary = (self.centroid_task if lost else self.distance_task).compute(est)
+        if est.phase == "hold" and not lost and math.isfinite(self.config.start_turn_rate):
+            primary = self._turn_limited(est, primary)
         secondary = self.pose_task.compute(est)
         tension = self.tension_task.compute(est) if self.tension_task is not None else None
         tension = None if lost else tension  # computed every tick (its refresh clock)
@@ -900,6 +912,19 @@ class SurfaceFollowingController:
             u = still + self._path_scale * (u - still)  # affine in the progress
             self._path_delay += (1.0 - self._path_scale) * self._dt
         return u, secondary.error, None if tension is None else tension.error
+
+    def _turn_limited(self, est: Estimate, primary: TaskValue) -> TaskValue:
+        """T1 with its turn limited to ``start_turn_rate``; unchanged where the readings give
+        no plane."""
+        try:
+            normal, _ = estimate_plane(self.sensor_positions, est.distances,
+                                       self.distance_task.sensor_axis, beam=self.config.beam)
+        except ModelError:
+            return primary
+        tilt = float(np.arccos(np.clip(abs(normal @ self.distance_task.sensor_axis), 0.0, 1.0)))
+        regulated = turn_limited(primary.regulated, tilt, self.config.lambda1,
+                                 self.config.start_turn_rate)
+        return TaskValue(primary.error, primary.jacobian, regulated)
 
     def _slows_path(self, law: FusionLaw) -> bool:
         """Whether ``saturation`` slows the path first for this law (``"auto"``: a preview

@@ -25,6 +25,7 @@ down along the sensor beams; the nominal upright pose has ʷR_p = diag(1, −1, 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal, Protocol
 
@@ -318,6 +319,42 @@ def distance_interaction_matrix(sensor_positions: ArrayLike, normals: ArrayLike,
     rays = axes if cone is None or beam == "ray" else nearest_echo_rays(axes, n, float(cone))
     lever = s[:, None] * rays + c
     return -np.hstack((n, np.cross(lever, n))) / np.sum(n * rays, axis=1)[:, None]
+
+
+def turn_limited(regulated: ArrayLike, tilt: float, lambda1: float, max_rate: float) -> Array:
+    """T1's regulated error with its turn slowed to at most ``max_rate``.
+
+    With eq. (4)'s J1 the law makes the readings decay as ``J1 l̇ = −λ1 r`` (eq. 23): their
+    mean sets the platform's height rate, their differences its turn, at about λ1 θ for a
+    platform tilted by θ against the surface under it. Where λ1 θ exceeds ``max_rate``, the
+    differences from the mean are scaled by ``max_rate / (λ1 θ)``: the platform turns at
+    ``max_rate`` while its height decays as eq. (23) says, and eq. (23) is back once the tilt is
+    below ``max_rate / λ1``.
+
+    Args:
+        regulated: r, (n,) (m).
+        tilt: θ (rad), ≥ 0: the angle between the plane of the readings and the platform
+            (:func:`estimate_plane`'s normal against the beam axis).
+        lambda1: λ1 (1/s), > 0.
+        max_rate: the largest turn rate (rad/s), > 0; ``inf``: no limit.
+
+    Returns:
+        The limited r, (n,); r itself (a copy) where λ1 θ ≤ ``max_rate``.
+
+    Raises:
+        ModelError: a negative or non-finite tilt, a gain or rate that is not > 0.
+    """
+    r = np.array(regulated, dtype=np.float64)
+    if not (math.isfinite(tilt) and tilt >= 0.0):
+        raise ModelError(f"turn_limited: tilt must be finite and >= 0 (rad), got {tilt!r}")
+    if not (lambda1 > 0.0 and math.isfinite(lambda1)) or not max_rate > 0.0:
+        raise ModelError(f"turn_limited: lambda1 and max_rate must be > 0, got {lambda1!r}, "
+                         f"{max_rate!r}")
+    rate = lambda1 * tilt
+    if not rate > max_rate:
+        return r
+    mean = float(np.mean(r))
+    return mean + (max_rate / rate) * (r - mean)
 
 
 def _check_a_pinv(func: str, a_pinv: ArrayLike) -> Array:

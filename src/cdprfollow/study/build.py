@@ -158,6 +158,7 @@ def controller_config(s: Scenario) -> ControllerConfig:
         feedforward=s.task.feedforward, rtol=s.task.rtol,
         max_cable_velocity=s.control.max_cable_velocity, saturation=s.control.saturation,
         max_cable_acceleration=s.control.max_cable_acceleration, period=s.control.period,
+        start_turn_rate=s.control.start_turn_rate,
         v_max=s.trajectory.v_max, a_max=s.trajectory.a_max,
         waypoint_period=s.trajectory.waypoint_period, path_start_time=s.trajectory.start_time,
         tension_task=s.control.tension.enabled,
@@ -549,7 +550,7 @@ BUILD_STEPS: dict[str, tuple[str, ...]] = {
     "controller": (_section("task", "desired_distance gain_ratio law interaction rtol "
                                     "settling_time settling_band")
                    + _section("control", "period max_cable_velocity saturation "
-                                         "max_cable_acceleration tension.gain")
+                                         "max_cable_acceleration start_turn_rate tension.gain")
                    + _section("trajectory", "v_max a_max waypoint_period start_time path "
                                             "points rectangle spacing raster_axis")
                    + _section("safety", "max_rate jump_tolerance max_relative_jump stuck_time "

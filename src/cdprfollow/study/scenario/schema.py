@@ -467,6 +467,12 @@ class ControlConfig:
     max_cable_acceleration: float = _f(0.5, "m/s²", "limit on the change of the command "
                                        "(uniform scaling)", "chosen", minimum=0.0,
                                        exclusive_minimum=True)
+    start_turn_rate: float = _f(
+        0.15, "rad/s", "the largest rate at which the distance task turns the platform while it "
+        "holds above the start; eq. (23) turns a platform tilted by θ at λ1 θ (22°/s at 20°), "
+        "and the self-stress that fast a turn puts in the cables comes faster than the tension "
+        "task follows (docs/faults.md, \"How fast the tension task must be\"); inf: no limit",
+        "chosen", minimum=0.0, exclusive_minimum=True, allow_inf=True)
     tension: TensionTaskConfig = field(default_factory=TensionTaskConfig)
     homing: HomingSection = field(default_factory=lambda: HomingSection())
 
