@@ -176,7 +176,7 @@ MOUNT = spatial.make_pose(np.column_stack([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0
 LEVEL = np.diag([1.0, -1.0, -1.0])
 CENTRE = np.array([0.6, 0.37, 0.25])
 START_TAG = spatial.make_pose(np.eye(3), CENTRE - [0.0, 0.0, 0.2])  # s* below the centre
-UNBOUNDED = dict(max_cable_velocity=1e3, max_cable_acceleration=1e6)
+UNBOUNDED = dict(max_cable_velocity=1e3, max_cable_acceleration=1e6, start_turn_rate=np.inf)
 
 
 def synthetic(config: ControllerConfig | None = None) -> SurfaceFollowingController:
@@ -215,6 +215,28 @@ def test_synthetic_hold_keeps_the_primary_task_exact() -> None:
     j1 = ctrl.distance_task.compute(est).jacobian
     np.testing.assert_allclose(j1 @ out.cable_velocity, -ctrl.config.lambda1 * out.e1,
                                atol=1e-12)
+
+
+def test_synthetic_hold_turns_at_the_start_turn_rate() -> None:
+    """Holding with readings 20 mm apart (a tilt of ≈ 0.2 rad): J1 l̇ = −λ1 r with r the
+    turn-limited error, whose mean (the height's rate) is e1's and whose turn is 0.15 rad/s."""
+    from cdprfollow.control.tasks import estimate_plane, turn_limited
+    cfg = ControllerConfig(tension_task=False, max_cable_velocity=1e3,
+                           max_cable_acceleration=1e6)
+    ctrl = synthetic(cfg)
+    pose = near_pose(np.random.default_rng(0))
+    d = np.array([0.22, 0.21, 0.23])
+    out = ctrl.update(measure(1.0, pose, d))
+    est = estimate_at(ctrl.robot, pose, d, spatial.make_pose(out.waypoint.rotation,
+                                                             out.waypoint.position))
+    j1 = ctrl.distance_task.compute(est).jacobian
+    normal, _ = estimate_plane(ctrl.sensor_positions, d, beam=cfg.beam)
+    tilt = float(np.arccos(normal[2]))
+    assert cfg.lambda1 * tilt > cfg.start_turn_rate          # the limit acts
+    r = turn_limited(out.e1, tilt, cfg.lambda1, cfg.start_turn_rate)
+    rate = j1 @ out.cable_velocity
+    np.testing.assert_allclose(rate, -cfg.lambda1 * r, atol=1e-12)
+    assert rate.mean() == pytest.approx(-cfg.lambda1 * out.e1.mean(), abs=1e-12)
 
 
 def test_synthetic_limits_are_the_shared_ones() -> None:
