@@ -86,3 +86,20 @@ def test_reference_documents_every_field_with_unit_and_provenance() -> None:
         assert cells[2], f"no unit: {ln}"
         assert cells[3] in ("paper", "derived", "chosen"), ln
         assert cells[4], f"no description: {ln}"
+
+
+def test_the_tension_gain_is_a_number_or_auto() -> None:
+    """``control.tension.gain``: ``auto`` by default (the law's λ3), a number when given; a
+    word other than ``auto`` or a gain ≤ 0 is refused with the field named."""
+    from cdprfollow.errors import ScenarioError
+    from cdprfollow.study.build import controller_config
+    from cdprfollow.study.scenario import load_scenario
+    s = load_scenario("acrobot")
+    assert s.control.tension.gain == "auto" and controller_config(s).tension_gain is None
+    given = load_scenario("acrobot", ["control.tension.gain=5"])
+    assert given.control.tension.gain == 5.0 and controller_config(given).tension_gain == 5.0
+    with pytest.raises(ScenarioError, match=r"control\.tension\.gain: expected a number or "
+                                            r"one of 'auto'"):
+        load_scenario("acrobot", ["control.tension.gain=fast"])
+    with pytest.raises(ScenarioError, match=r"control\.tension\.gain: expected a value > 0"):
+        load_scenario("acrobot", ["control.tension.gain=-1"])

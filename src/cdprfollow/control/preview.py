@@ -477,10 +477,10 @@ class PreviewModel:
         self.sources = np.zeros(0, dtype=int)
         """The sensor (0-based) that gave each point."""
         self.echo_points = np.zeros((0, 3))
+        """The same readings placed on their nearest echo's ray (``echo_points``), F_e (m)."""
         self._origins = np.zeros((0, 3))  # each point's sensor origin, beam axis, reading
         self._axes = np.zeros((0, 3))
         self._readings = np.zeros(0)
-        """The same readings placed on their nearest echo's ray (``echo_points``), F_e (m)."""
         self.last_slopes: Array | None = None
         """g_i of the last :meth:`feedforward` (NaN where unknown), None without motion."""
         self._direction = np.zeros(2)

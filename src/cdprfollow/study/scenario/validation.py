@@ -42,8 +42,8 @@ def _convert(value: Any, tp: Any, path: str, meta: dict[str, Any]) -> Any:
             try:
                 return _convert(value, arm, path, meta)
             except ScenarioError:
-                if isinstance(value, list) or (arm is float and isinstance(value, (int, float))
-                                               and not isinstance(value, bool)):
+                if isinstance(value, list) or (arm in (int, float) and not isinstance(value, bool)
+                                               and isinstance(value, (int, float))):
                     raise  # the right kind of value, out of range: say so
         raise ScenarioError(f"{path}: expected {_type_name(tp)}, got {_describe(value)}")
     if origin is Literal:
