@@ -885,9 +885,9 @@ class SurfaceFollowingController:
         secondary = self.pose_task.compute(est)
         tension = self.tension_task.compute(est) if self.tension_task is not None else None
         tension = None if lost else tension  # computed every tick (its refresh clock)
-        previewed = self.preview is not None and not lost and est.phase == "path"
         ff = None  # ė1* (m/s), computed once: the map's state advances with it
-        if previewed and self.preview is not None and est.waypoint is not None:
+        if (self.preview is not None and not lost and est.phase == "path"
+                and est.waypoint is not None):
             ff = self.preview.feedforward(est.distances, est.waypoint.velocity)
 
         def command(progress: float) -> np.ndarray:

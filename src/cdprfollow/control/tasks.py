@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING, Literal, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from cdprfollow.control._checks import _gain
 from cdprfollow.model import spatial
 from cdprfollow.errors import ModelError
 
@@ -347,10 +348,10 @@ def turn_limited(regulated: ArrayLike, tilt: float, lambda1: float, max_rate: fl
     r = np.array(regulated, dtype=np.float64)
     if not (math.isfinite(tilt) and tilt >= 0.0):
         raise ModelError(f"turn_limited: tilt must be finite and >= 0 (rad), got {tilt!r}")
-    if not (lambda1 > 0.0 and math.isfinite(lambda1)) or not max_rate > 0.0:
-        raise ModelError(f"turn_limited: lambda1 and max_rate must be > 0, got {lambda1!r}, "
-                         f"{max_rate!r}")
-    rate = lambda1 * tilt
+    lam = _gain("turn_limited", "lambda1", lambda1)
+    if not max_rate > 0.0:
+        raise ModelError(f"turn_limited: max_rate must be > 0 (rad/s) or inf, got {max_rate!r}")
+    rate = lam * tilt
     if not rate > max_rate:
         return r
     mean = float(np.mean(r))
